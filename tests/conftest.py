@@ -1,0 +1,24 @@
+"""Shared fixtures: seeded synthetic scenes in the paper's set-up."""
+
+import numpy as np
+import pytest
+
+from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory
+
+
+def make_sequence(seed=1, stereo=True, imu_rate=800.0, duration=4.0, row_time=0.0, dist=None,
+                  noise=None, rng_seed=None):
+    traj = walking_trajectory(np.random.default_rng(seed))
+    rig = make_rig(stereo=stereo, row_time=row_time, dist=dist)
+    rng = np.random.default_rng(rng_seed if rng_seed is not None else seed + 100)
+    return SimSequence(traj, rig, duration=duration, imu_rate=imu_rate, imu_noise=noise or ImuNoise(), rng=rng)
+
+
+@pytest.fixture(scope="session")
+def stereo_seq():
+    return make_sequence()
+
+
+@pytest.fixture(scope="session")
+def mono_seq():
+    return make_sequence(stereo=False)

@@ -1,0 +1,154 @@
+"""Bad input: every invalid field of every input type raises InputError naming it."""
+
+import numpy as np
+import pytest
+
+from visfm_gtsam import (Camera, ImuData, InputError, Observations, Rig, Window, observations_from_pixels,
+                         solve_o2o, solve_p2o)
+from visfm_gtsam.sim import make_rig
+
+K = 50
+
+
+def imu_ok(**kw):
+    t = np.arange(K) * 0.01
+    d = dict(t=t, gyro=np.zeros((K, 3)), acc=np.tile([0, 0, 9.81], (K, 1)))
+    d.update(kw)
+    return d
+
+
+def obs_ok(**kw):
+    d = dict(t=np.array([0.1, 0.1, 0.2, 0.2]), cam=np.array([0, 0, 0, 0]), point_id=np.array([1, 2, 1, 2]),
+             xy=np.zeros((4, 2)))
+    d.update(kw)
+    return d
+
+
+@pytest.mark.parametrize("kw, field, text", [
+    (dict(gyro=np.zeros((K, 2))), "imu.gyro", "shape (K, 3)"),
+    (dict(acc=np.zeros((K - 1, 3))), "imu.acc", "K=50"),
+    (dict(t=np.arange(K) * 0.01 * np.r_[np.ones(K - 1), 0.5]), "imu.t", "strictly increasing"),
+    (dict(t=np.r_[np.arange(K - 1) * 0.01, 0.48]), "imu.t", "duplicate"),
+    (dict(gyro=np.full((K, 3), np.nan)), "imu.gyro", "finite"),
+    (dict(acc=[["a", "b", "c"]] * K), "imu.acc", "numeric"),
+    (dict(t=np.array([0.0]), gyro=np.zeros((1, 3)), acc=np.zeros((1, 3))), "imu.t", "at least 2"),
+    (dict(t=None), "imu.t", "array"),
+])
+def test_imu_bad_fields(kw, field, text):
+    with pytest.raises(InputError) as e:
+        ImuData(**imu_ok(**kw))
+    assert e.value.field == field and text in str(e.value), str(e.value)
+
+
+@pytest.mark.parametrize("kw, field, text", [
+    (dict(xy=np.zeros((4, 3))), "obs.xy", "shape (N, 2)"),
+    (dict(cam=np.array([0, 0, -1, 0])), "obs.cam", "non-negative"),
+    (dict(point_id=np.array([1.5, 2, 1, 2])), "obs.point_id", "integer"),
+    (dict(t=np.array([0.1, np.inf, 0.2, 0.2])), "obs.t", "finite"),
+    (dict(t=np.array([0.1, 0.1])), "obs.cam", "N=2"),
+    (dict(frame_t=np.array([0.1, 0.1, 0.25, 0.2])), "obs.frame_t", "<= observation time"),
+    (dict(t=np.zeros(0), cam=np.zeros(0), point_id=np.zeros(0), xy=np.zeros((0, 2))), "obs", "at least one"),
+])
+def test_observation_bad_fields(kw, field, text):
+    with pytest.raises(InputError) as e:
+        Observations(**obs_ok(**kw))
+    assert e.value.field == field and text in str(e.value), str(e.value)
+
+
+def test_bearings_must_be_unit_nonzero_and_in_front():
+    t, cam, pid = [0.0, 0.1], [0, 0], [3, 3]
+    with pytest.raises(InputError, match="non-zero"):
+        Observations.from_bearings(t, cam, pid, [[0, 0, 0], [0, 0, 1]])
+    with pytest.raises(InputError, match="unit vectors"):
+        Observations.from_bearings(t, cam, pid, [[0, 0, 2], [0, 0, 1]])
+    with pytest.raises(InputError, match="in front"):
+        Observations.from_bearings(t, cam, pid, [[0, 0, -1], [0, 0, 1]])
+    o = Observations.from_bearings(t, cam, pid, [[0.6, 0, 0.8], [0, 0, 1]])
+    assert np.allclose(o.xy[0], [0.75, 0.0])
+
+
+@pytest.mark.parametrize("kw, field, text", [
+    (dict(T_imu_cam=np.eye(3)), "camera.T_imu_cam", "shape (4, 4)"),
+    (dict(T_imu_cam=np.diag([1, 1, -1, 1.0])), "camera.T_imu_cam", "rigid"),
+    (dict(T_imu_cam=np.diag([2, 1, 1, 1.0])), "camera.T_imu_cam", "rigid"),
+    (dict(T_imu_cam=np.r_[np.eye(4)[:3], [[0, 0, 1, 1]]]), "camera.T_imu_cam", "last row"),
+    (dict(K=np.diag([-400, 400, 1.0])), "camera.K", "fx, fy > 0"),
+    (dict(dist=np.zeros(3)), "camera.dist", "4, 5, 8, 12 or 14"),
+    (dict(width=0), "camera.width", "positive integer"),
+    (dict(height=480.5), "camera.height", "positive integer"),
+    (dict(row_time=-1e-5), "camera.row_time", "non-negative"),
+])
+def test_camera_bad_fields(kw, field, text):
+    d = dict(T_imu_cam=np.eye(4))
+    d.update(kw)
+    with pytest.raises(InputError) as e:
+        Camera(**d)
+    assert e.value.field == field and text in str(e.value), str(e.value)
+
+
+def test_rig_bad_fields():
+    with pytest.raises(InputError, match="rig.cameras"):
+        Rig(())
+    with pytest.raises(InputError, match=r"rig.cameras\[1\]"):
+        Rig((Camera(np.eye(4)), "camera"))
+
+
+def _window(**kw):
+    d = dict(imu=ImuData(**imu_ok()), rig=Rig((Camera(np.eye(4)),)), obs=Observations(**obs_ok()))
+    d.update(kw)
+    return Window(**d)
+
+
+def test_window_bad_fields():
+    assert _window().t0 == 0.1
+    with pytest.raises(InputError, match=r"obs.cam: expected camera indices in \[0, 0\]"):
+        _window(obs=Observations(**obs_ok(cam=np.array([0, 1, 0, 0]))))
+    with pytest.raises(InputError, match="window.imu.t: expected IMU samples covering"):
+        _window(obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.7, 0.7]))))
+    with pytest.raises(InputError, match="window.t0"):
+        _window(t0=0.15)
+    with pytest.raises(InputError, match="tracks of at least 2"):
+        _window(obs=Observations(**obs_ok(point_id=np.array([1, 2, 1, 3]))))
+    with pytest.raises(InputError, match="at most one observation per"):
+        _window(obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.1, 0.2]), point_id=np.array([1, 2, 1, 2]))))
+    t = np.r_[np.arange(20) * 0.01, 0.5 + np.arange(20) * 0.01]
+    imu = ImuData(t, np.zeros((40, 3)), np.tile([0, 0, 9.81], (40, 1)))
+    with pytest.raises(InputError, match="gap"):
+        _window(imu=imu, obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.6, 0.6]))))
+    with pytest.raises(InputError, match="window.imu"):
+        _window(imu="imu")
+    with pytest.raises(InputError, match="window.max_imu_gap"):
+        _window(max_imu_gap=-1.0)
+
+
+def test_solver_bad_arguments():
+    w = _window()
+    for solver in (solve_p2o, solve_o2o):
+        with pytest.raises(InputError, match="window"):
+            solver("window")
+        with pytest.raises(InputError, match="gravity"):
+            solver(w, gravity=-9.81)
+        with pytest.raises(InputError, match="gyro_bias"):
+            solver(w, gyro_bias=np.zeros(2))
+        with pytest.raises(InputError, match="acc_bias"):
+            solver(w, acc_bias="yes")
+
+
+def test_pixels_helper_undistorts_and_times_rolling_shutter_rows():
+    dist = np.array([-0.28, 0.07, 2e-4, 2e-5])
+    rig = make_rig(stereo=False, dist=dist, row_time=2e-5)
+    cam = rig[0]
+    xy_true = np.array([[0.1, -0.2], [-0.3, 0.25], [0.0, 0.0]])
+    from visfm_gtsam.sim import distort
+    uv = distort(xy_true, dist) @ cam.K[:2, :2].T + cam.K[:2, 2]
+    obs = observations_from_pixels(rig, np.full(3, 1.0), np.zeros(3, int), np.arange(3), uv)
+    assert np.allclose(obs.xy, xy_true, atol=1e-9)
+    assert np.allclose(obs.t, 1.0 + uv[:, 1] * 2e-5)  # the distorted (measured) row
+    assert np.allclose(obs.frame_t, 1.0)
+    with pytest.raises(InputError, match="uv: expected pixels inside"):
+        observations_from_pixels(rig, [1.0], [0], [0], [[700.0, 10.0]])
+    with pytest.raises(InputError, match="cam: expected camera indices"):
+        observations_from_pixels(rig, [1.0], [1], [0], [[10.0, 10.0]])
+    nok = Rig((Camera(np.eye(4)),))
+    with pytest.raises(InputError, match="K"):
+        observations_from_pixels(nok, [1.0], [0], [0], [[10.0, 10.0]])

@@ -1,0 +1,26 @@
+"""visfm_gtsam: closed-form visual-inertial initialisation for GTSAM-based VIO.
+
+The p2o solver of Evangelidis & Micusik ("Revisiting visual-inertial
+structure-from-motion for odometry and SLAM initialization") and the o2o
+baseline of Martinelli / Kaiser et al., a GTSAM graph seeded from them,
+Levenberg-Marquardt refinement and an iSAM2 hand-off.
+"""
+
+import logging as _logging
+
+from .closed_form import DEFAULT_GATES, NO_GATES, QualityGates, solve_o2o, solve_p2o
+from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
+from .kinematics import ImuKinematics, KinematicTerms
+from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, ImuData, Observations, Rig, Status, Window,
+                    observations_from_pixels)
+
+__version__ = "0.1.0"
+
+_logging.getLogger(__name__).addHandler(_logging.NullHandler())
+
+__all__ = [
+    "ImuData", "Camera", "Rig", "Observations", "Window", "observations_from_pixels",
+    "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
+    "QualityGates", "DEFAULT_GATES", "NO_GATES", "ImuKinematics", "KinematicTerms",
+    "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",
+]

@@ -1,0 +1,255 @@
+"""Pre-processing and result assembly shared by the p2o and o2o solvers.
+
+Per observation (j = point, i = observation) both solvers need, in the RCS:
+
+* the bearing ``q_ji = R_I(t_ji) R_imu_cam u_ji`` (unit), and
+* ``c_ji = -R_I(t_ji) p_imu_cam - S(t_ji)`` (eq. 4),
+
+plus ``dt_ji`` and ``B(t_ji)``.  Rotations and position terms are evaluated once
+per *distinct* time, and camera rotations once per distinct (time, camera)
+pair, so a global-shutter stereo window costs 2 x frames rotations, not 2 x
+observations.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..kinematics import ImuKinematics
+from ..lie import so3_log
+from ..types import ClosedFormDiagnostics, ClosedFormResult, Status, Window
+from .gates import DEFAULT_GATES, QualityGates
+
+__all__ = ["Prepared", "prepare", "make_kinematics", "segment_sum", "check_common_args"]
+
+
+@dataclass(eq=False)
+class Prepared:
+    n: int
+    dt_u: np.ndarray       # (U,) distinct times relative to t0
+    inv_u: np.ndarray      # (N,) observation -> distinct time
+    n_u: np.ndarray        # (U,) observations per distinct time
+    R_u: np.ndarray        # (U, 3, 3)
+    B_u: np.ndarray        # (U, 3, 3)
+    S_u: np.ndarray        # (U, 3)
+    combo_u: np.ndarray    # (P,) (time, camera) pair -> distinct time
+    cinv: np.ndarray       # (N,) observation -> pair
+    n_c: np.ndarray        # (P,) observations per pair
+    c_pair: np.ndarray     # (P, 3)
+    q: np.ndarray          # (N, 3) unit bearings in RCS
+    c: np.ndarray          # (N, 3)
+    dt: np.ndarray         # (N,)
+    point_ids: np.ndarray  # (M,) sorted distinct ids
+    pid_inv: np.ndarray    # (N,) observation -> point
+    order: np.ndarray | None  # (N,) observations sorted by point (None: already sorted)
+    starts: np.ndarray     # (M,) segment starts in the sorted order
+    counts: np.ndarray     # (M,)
+
+
+def check_common_args(window, acc_bias, gravity, gyro_bias, kinematics):
+    from .._checks import finite_scalar, float_array
+
+    if not isinstance(window, Window):
+        raise InputError("window", "a Window", type(window).__name__)
+    if not isinstance(acc_bias, (bool, np.bool_)):
+        raise InputError("acc_bias", "True or False", repr(acc_bias))
+    gamma = finite_scalar("gravity", gravity, positive=True, allow_none=True)
+    bg = None if gyro_bias is None else float_array("gyro_bias", gyro_bias, (3,))
+    if kinematics is not None:
+        if not hasattr(kinematics, "at"):
+            raise InputError("kinematics", "an object with at(t) -> KinematicTerms", type(kinematics).__name__)
+        if bg is not None:
+            raise InputError("gyro_bias", "None when kinematics are injected (they already fix the rotation)",
+                             "an array")
+    return gamma, bg
+
+
+def make_kinematics(window: Window, kinematics, gyro_bias):
+    """The injected kinematics, or second-order IMU integration over the window."""
+    if kinematics is not None:
+        return kinematics
+    return ImuKinematics(window.imu, window.t0, window.t_end, gyro_bias)
+
+
+def gravity_hint(prep: Prepared) -> np.ndarray:
+    """Rough direction of g0 in RCS: -S(t_last) (S ~ -dt^2/2 g0 for short windows)."""
+    return -prep.S_u[-1] if prep.S_u.shape[0] else np.zeros(3)
+
+
+def segment_sum(X: np.ndarray, prep: Prepared) -> np.ndarray:
+    """Per-point sums of per-observation rows X (N, ...) -> (M, ...)."""
+    Xs = X if prep.order is None else X[prep.order]
+    return np.add.reduceat(Xs, prep.starts, axis=0)
+
+
+def prepare(window: Window, kin) -> Prepared:
+    obs = window.obs
+    rig = window.rig
+    t = obs.t
+    tu, inv_u, n_u = np.unique(t, return_inverse=True, return_counts=True)
+    terms = kin.at(tu)
+    R_u, S_u, B_u, dt_u = terms.R, terms.S, terms.B, np.asarray(terms.dt, dtype=float)
+    C = len(rig)
+    if C == 1:
+        combo_u = np.arange(tu.shape[0])
+        cinv = inv_u
+        n_c = n_u
+        cam_of_pair = np.zeros(tu.shape[0], dtype=np.int64)
+    else:
+        key = inv_u * C + obs.cam
+        uk, cinv, n_c = np.unique(key, return_inverse=True, return_counts=True)
+        combo_u = uk // C
+        cam_of_pair = uk % C
+    R_ic = rig.R_imu_cam
+    p_ic = rig.p_imu_cam
+    R_pair = R_u[combo_u] @ R_ic[cam_of_pair]                                   # camera-to-RCS
+    c_pair = -np.einsum("nij,nj->ni", R_u[combo_u], p_ic[cam_of_pair]) - S_u[combo_u]
+    u = np.empty((t.shape[0], 3))
+    u[:, :2] = obs.xy
+    u[:, 2] = 1.0
+    u /= np.sqrt(np.einsum("ni,ni->n", u, u))[:, None]
+    q = np.einsum("nij,nj->ni", R_pair[cinv], u)
+    c = c_pair[cinv]
+    dt = dt_u[inv_u]
+    pid = obs.point_id
+    if pid.shape[0] > 1 and np.all(pid[1:] >= pid[:-1]):
+        order = None
+        change = np.flatnonzero(pid[1:] != pid[:-1]) + 1
+        starts = np.concatenate(([0], change))
+        point_ids = pid[starts]
+        counts = np.diff(np.concatenate((starts, [pid.shape[0]])))
+        pid_inv = np.repeat(np.arange(starts.shape[0]), counts)
+    else:
+        point_ids, pid_inv, counts = np.unique(pid, return_inverse=True, return_counts=True)
+        order = np.argsort(pid_inv, kind="stable")
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    return Prepared(t.shape[0], dt_u, inv_u, n_u, R_u, B_u, S_u, combo_u, cinv, n_c, c_pair, q, c, dt,
+                    point_ids, pid_inv, order, starts, counts)
+
+
+# ------------------------------------------------------------------ diagnostics
+
+
+def _parallax_deg(prep: Prepared) -> float:
+    """Median over points of twice the largest angle between a ray and the point's mean ray."""
+    qs = segment_sum(prep.q, prep)
+    qs /= np.maximum(np.linalg.norm(qs, axis=1, keepdims=True), 1e-300)
+    cosang = np.einsum("ni,ni->n", prep.q, qs[prep.pid_inv])
+    ang = np.arccos(np.clip(cosang, -1.0, 1.0))
+    angs = ang if prep.order is None else ang[prep.order]
+    per_point = np.maximum.reduceat(angs, prep.starts)
+    return float(np.degrees(2.0 * np.median(per_point)))
+
+
+def _rotation_deg(prep: Prepared) -> tuple[float, float]:
+    phi = so3_log(prep.R_u)
+    ang = np.linalg.norm(phi, axis=1)
+    if phi.shape[0] < 2:
+        return float(np.degrees(ang.max(initial=0.0))), 0.0
+    s = np.linalg.svd(phi - phi.mean(axis=0), compute_uv=False)
+    second = s[1] / np.sqrt(phi.shape[0]) * 2.0  # ~peak-to-peak about the second axis
+    return float(np.degrees(ang.max())), float(np.degrees(second))
+
+
+def _acc_excitation(kin, window: Window, g0, b_a) -> float:
+    """RMS variation of the mean linear acceleration between consecutive frames, m/s^2."""
+    if not isinstance(kin, ImuKinematics) or not np.all(np.isfinite(g0)):
+        return float("nan")
+    ft = window.frame_times
+    ft = ft[(ft >= kin.t0) & (ft <= kin.t_end)]
+    if ft.shape[0] < 3:
+        return float("nan")
+    Vy, VR = kin.velocity_terms(ft)
+    if b_a is not None:
+        Vy = Vy - VR @ b_a
+    dt = np.diff(ft)
+    a = np.diff(Vy, axis=0) / dt[:, None] + g0
+    return float(np.sqrt(np.mean(np.sum((a - a.mean(axis=0)) ** 2, axis=1))))
+
+
+def _rig_has_baseline(window: Window) -> bool:
+    p = window.rig.p_imu_cam
+    return bool(p.shape[0] > 1 and np.linalg.norm(p - p[0], axis=1).max() > 1e-3)
+
+
+def evaluate_gates(gates: QualityGates, *, window: Window, prep: Prepared, acc_bias: bool,
+                   gamma: float | None, cond: float, cheirality: float, g_free: np.ndarray,
+                   excitation: float, rot_deg: float, rot_axes_deg: float,
+                   parallax_deg: float) -> tuple[Status, str]:
+    """First failing gate (fixed order) and a reason listing every failure."""
+    fails: list[tuple[Status, str]] = []
+    multi = _rig_has_baseline(window)
+    need = gates.frames_needed(multi, acc_bias)
+    nf = window.n_frames
+    if nf < need:
+        fails.append((Status.TOO_FEW_FRAMES, f"{nf} frames, need {need} for a "
+                      f"{'multi-camera' if multi else 'single-camera'} {'biased' if acc_bias else 'unbiased'} model"))
+    if prep.point_ids.shape[0] < gates.min_points:
+        fails.append((Status.TOO_FEW_POINTS, f"{prep.point_ids.shape[0]} points, need {gates.min_points}"))
+    if parallax_deg < gates.min_parallax_deg:
+        fails.append((Status.LOW_PARALLAX, f"median parallax {parallax_deg:.3g} deg < {gates.min_parallax_deg:g} deg"))
+    if not multi and np.isfinite(excitation) and excitation < gates.min_acc_excitation:
+        fails.append((Status.LOW_ACCELERATION, f"acceleration variation {excitation:.3g} m/s^2 < "
+                      f"{gates.min_acc_excitation:g} m/s^2 (scale unobservable for a single camera)"))
+    if acc_bias and rot_deg < gates.min_rotation_deg:
+        fails.append((Status.LOW_ROTATION, f"rotation {rot_deg:.3g} deg < {gates.min_rotation_deg:g} deg: "
+                      "accelerometer bias inseparable from gravity"))
+    elif acc_bias and gamma is None and rot_axes_deg < gates.min_rotation_axes_deg:
+        fails.append((Status.LOW_ROTATION, f"rotation about a second axis {rot_axes_deg:.3g} deg < "
+                      f"{gates.min_rotation_axes_deg:g} deg: the unconstrained biased model needs two axes"))
+    if not (cond <= gates.max_cond):
+        fails.append((Status.ILL_CONDITIONED, f"condition number {cond:.3g} > {gates.max_cond:.3g}"))
+    if np.isfinite(cheirality) and cheirality < gates.min_cheirality:
+        fails.append((Status.CHEIRALITY, f"{100 * (1 - cheirality):.3g} % negative depths "
+                      f"(allowed {100 * (1 - gates.min_cheirality):.3g} %)"))
+    gref = gamma if gamma is not None else None
+    if gref is not None and np.all(np.isfinite(g_free)):
+        dev = abs(np.linalg.norm(g_free) - gref) / gref
+        if dev > gates.max_gravity_deviation:
+            fails.append((Status.GRAVITY_MISMATCH, f"unconstrained |g0| = {np.linalg.norm(g_free):.4g} m/s^2 "
+                          f"deviates {100 * dev:.3g} % from {gref:g} (allowed {100 * gates.max_gravity_deviation:.3g} %)"))
+    if not fails:
+        return Status.OK, ""
+    return fails[0][0], "; ".join(r for _, r in fails)
+
+
+def assemble(*, solver: str, window: Window, kin, prep: Prepared, z: np.ndarray, z_free: np.ndarray,
+             cond: float, points: np.ndarray, depths: np.ndarray, residual_rms: float, acc_bias: bool,
+             gamma: float | None, gyro_bias, gates: QualityGates | None, timings: tuple,
+             solved: bool, inliers=None, n_outliers: int = 0) -> ClosedFormResult:
+    t_int, t_build, t_solve, t_start = timings
+    v0, g0 = z[0:3].copy(), z[3:6].copy()
+    ba = z[6:9].copy() if acc_bias else np.zeros(3)
+    g_free = z_free[3:6].copy() if z_free.shape[0] >= 6 else np.full(3, np.nan)
+    finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(points)))
+    cheir = float(np.mean(depths > 0)) if finite else float("nan")
+    rot_deg, rot_axes = _rotation_deg(prep)
+    parallax = _parallax_deg(prep)
+    excitation = _acc_excitation(kin, window, g0, ba if acc_bias else None)
+    gates = DEFAULT_GATES if gates is None else gates
+    if not solved or not finite:
+        status, reason = (Status.ILL_CONDITIONED,
+                          f"reduced system numerically singular (condition number {cond:.3g})")
+    else:
+        status, reason = evaluate_gates(gates, window=window, prep=prep, acc_bias=acc_bias, gamma=gamma,
+                                        cond=cond, cheirality=cheir, g_free=g_free, excitation=excitation,
+                                        rot_deg=rot_deg, rot_axes_deg=rot_axes, parallax_deg=parallax)
+    t_end = time.perf_counter()
+    diag = ClosedFormDiagnostics(
+        cond=float(cond), cheirality=cheir, residual_rms=float(residual_rms), gravity_unconstrained=g_free,
+        acc_excitation=excitation, rotation_deg=rot_deg, rotation_axes_deg=rot_axes, parallax_deg=parallax,
+        n_observations=int(prep.n), n_points=int(prep.point_ids.shape[0]), n_frames=int(window.n_frames),
+        n_outliers=int(n_outliers), t_integrate=t_int, t_build=t_build, t_solve=t_solve,
+        t_total=t_end - t_start)
+    bg = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+    for a in (v0, g0, ba, points, depths):
+        a.setflags(write=False)
+    return ClosedFormResult(
+        v0=v0, g0=g0, acc_bias=ba, point_ids=prep.point_ids, points=points, depths=depths,
+        ok=status is Status.OK, status=status, reason=reason, solver=solver, t0=float(window.t0),
+        gyro_bias=bg, acc_bias_estimated=bool(acc_bias),
+        inliers=np.ones(prep.n, dtype=bool) if inliers is None else inliers, diagnostics=diag)

@@ -1,0 +1,217 @@
+"""p2o: the point-to-observation closed-form solver (the paper, Sec. III-IV).
+
+Every observation i of point j is triangulated against the point itself
+(eq. 4): ``V_ji z - m_j + lambda_ji q_ji = c_ji`` with ``V_ji = [dt I, dt^2/2 I, -B_ji]``
+(the last block only with accelerometer bias; gtsam bias sign).
+
+With bias, the system is built in the equivalent parameters
+``z' = (v0, g0 - b_a, b_a)`` whose bias column is ``-(B - dt^2/2 I)``: for small
+rotations B is close to dt^2/2 I, so in the paper's parameters the g0 and b_a
+columns are nearly parallel and the 9x9 normal matrix loses ~8 digits
+(condition ~1e9 on a 0.4 s window); in z' the columns are well separated and
+the exact-data solution is accurate to ~1e-12.  The result is mapped back.
+
+1. Depths: ``P_ji = I - q_ji q_ji^T`` projects them out (eq. 6); q is unit so
+   no inversion is needed.
+2. Points: per point, ``H_j = (sum_i P_ji)^-1`` (closed-form 3x3 inverse),
+   ``F_j = sum_i P_ji V_ji``, ``e_j = sum_i P_ji c_ji``.
+3. Reduced system (eq. 7) without forming P, W, Q or the 3MN rows:
+   ``A = sum V^T P V - sum_j F_j^T H_j F_j``, ``b = sum V^T P c - sum_j F_j^T H_j e_j``,
+   6x6 (9x9 with bias).  ``sum V^T P V = sum V^T V - sum w w^T`` with
+   ``w = V^T q``; the ``V^T V`` part is accumulated per distinct time.
+4. ``z`` from ``A z = b``, or with ``|g0| = gamma`` (:mod:`.gravity`).
+5. Points by eq. (8): ``m_j = H_j (F_j z - e_j)``; depths
+   ``lambda_ji = q_ji . (m_j - p_C(t_ji))`` and the point-to-ray residuals.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..types import ClosedFormResult, Window
+from .common import Prepared, assemble, check_common_args, gravity_hint, make_kinematics, prepare, segment_sum
+from .gates import QualityGates
+from .gravity import solve_reduced
+
+__all__ = ["solve_p2o", "p2o_system", "inv_sym3"]
+
+
+def inv_sym3(M: np.ndarray) -> np.ndarray:
+    """Inverse of a stack of symmetric 3x3 matrices (n, 3, 3) by the adjugate.
+
+    Blocks with a relative determinant below 1e-14 (a point whose rays are all
+    parallel) get the pseudo-inverse instead, so a no-parallax point adds its
+    perpendicular constraints and nothing along the ray.
+    """
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    d, e, f = M[:, 1, 1], M[:, 1, 2], M[:, 2, 2]
+    A = d * f - e * e
+    B = c * e - b * f
+    C = b * e - c * d
+    D = a * f - c * c
+    E = b * c - a * e
+    F = a * d - b * b
+    det = a * A + b * B + c * C
+    tr = (a + d + f) / 3.0
+    bad = ~(det > 1e-14 * tr * tr * tr)
+    inv_det = 1.0 / np.where(bad, 1.0, det)
+    out = np.empty_like(M)
+    out[:, 0, 0] = A * inv_det
+    out[:, 0, 1] = out[:, 1, 0] = B * inv_det
+    out[:, 0, 2] = out[:, 2, 0] = C * inv_det
+    out[:, 1, 1] = D * inv_det
+    out[:, 1, 2] = out[:, 2, 1] = E * inv_det
+    out[:, 2, 2] = F * inv_det
+    if np.any(bad):
+        out[bad] = np.linalg.pinv(M[bad], rcond=1e-10, hermitian=True)
+    return out
+
+
+def p2o_system(prep: Prepared, nz: int):
+    """Reduced normal equations (A, b) and the point maps (K, k): m_j = K_j z' - k_j.
+
+    ``A = sum V^T P V - sum_j F_j^T H_j F_j`` (eq. 7 in normal-equation form);
+    ``sum V^T P V = sum V^T V - sum w w^T`` with ``w = V^T q``, the ``V^T V``
+    part accumulated per distinct time and ``V^T c`` per distinct (time,
+    camera) pair.  (A centred two-pass form ``sum (V - K)^T P (V - K)`` was
+    measured to be *less* accurate on exact data: K = H F amplifies H's error
+    along the rays of low-parallax points, which F^T H F does not see.)
+    """
+    q, c, dt = prep.q, prep.c, prep.dt
+    N = prep.n
+    half_dt2 = 0.5 * dt * dt
+    biased = nz == 9
+    if biased:
+        Bu = bias_basis(prep)
+    # w = V^T q per observation, (N, nz)
+    w = np.empty((N, nz))
+    w[:, 0:3] = dt[:, None] * q
+    w[:, 3:6] = half_dt2[:, None] * q
+    if biased:
+        B_obs = Bu[prep.inv_u]
+        w[:, 6:9] = -np.einsum("nji,nj->ni", B_obs, q)
+    qc = np.einsum("ni,ni->n", q, c)
+    # sum V^T V per distinct time, sum V^T c per distinct (time, camera) pair
+    tu, nu = prep.dt_u, prep.n_u.astype(float)
+    A = np.zeros((nz, nz))
+    s2 = float(nu @ (tu * tu))
+    s3 = float(nu @ (0.5 * tu ** 3))
+    s4 = float(nu @ (0.25 * tu ** 4))
+    I3 = np.eye(3)
+    A[0:3, 0:3] = s2 * I3
+    A[0:3, 3:6] = A[3:6, 0:3] = s3 * I3
+    A[3:6, 3:6] = s4 * I3
+    tp = prep.dt_u[prep.combo_u]
+    cw = prep.c_pair * prep.n_c.astype(float)[:, None]
+    b = np.empty(nz)
+    b[0:3] = tp @ cw
+    b[3:6] = (0.5 * tp * tp) @ cw
+    if biased:
+        A[0:3, 6:9] = -np.einsum("u,uij->ij", nu * tu, Bu)
+        A[3:6, 6:9] = -np.einsum("u,uij->ij", nu * 0.5 * tu * tu, Bu)
+        A[6:9, 0:3] = A[0:3, 6:9].T
+        A[6:9, 3:6] = A[3:6, 6:9].T
+        A[6:9, 6:9] = np.einsum("u,uki,ukj->ij", nu, Bu, Bu)
+        b[6:9] = -np.einsum("pki,pk->i", Bu[prep.combo_u], cw)
+    A -= w.T @ w
+    b -= w.T @ qc
+    # per-point sums: [dt, dt^2/2, (B 9), q q^T (9), q w^T (3 nz), c (3), q qc (3)]
+    nb = 9 if biased else 0
+    X = np.empty((N, 2 + nb + 9 + 3 * nz + 6))
+    X[:, 0] = dt
+    X[:, 1] = half_dt2
+    o = 2
+    if biased:
+        X[:, o:o + 9] = B_obs.reshape(N, 9)
+        o += 9
+    X[:, o:o + 9] = (q[:, :, None] * q[:, None, :]).reshape(N, 9)
+    o += 9
+    X[:, o:o + 3 * nz] = (q[:, :, None] * w[:, None, :]).reshape(N, 3 * nz)
+    o += 3 * nz
+    X[:, o:o + 3] = c
+    X[:, o + 3:o + 6] = q * qc[:, None]
+    Y = segment_sum(X, prep)
+    M = Y.shape[0]
+    idx = np.arange(3)
+    F = np.zeros((M, 3, nz))
+    F[:, idx, idx] = Y[:, 0:1]
+    F[:, idx, idx + 3] = Y[:, 1:2]
+    o = 2
+    if biased:
+        F[:, :, 6:9] = -Y[:, o:o + 9].reshape(M, 3, 3)
+        o += 9
+    Hinv = -Y[:, o:o + 9].reshape(M, 3, 3)
+    Hinv[:, idx, idx] += prep.counts[:, None]
+    o += 9
+    F -= Y[:, o:o + 3 * nz].reshape(M, 3, nz)
+    o += 3 * nz
+    e = Y[:, o:o + 3] - Y[:, o + 3:o + 6]
+    H = inv_sym3(Hinv)
+    K = H @ F
+    k = np.einsum("mij,mj->mi", H, e)
+    A -= np.einsum("mki,mkj->ij", F, K)
+    b -= np.einsum("mki,mk->i", F, k)
+    return A, b, K, k
+
+
+def bias_basis(prep: Prepared) -> np.ndarray:
+    """(U, 3, 3) ``B(t) - dt^2/2 I``: the bias column in the (v0, g0 - b_a, b_a) parameters."""
+    Bt = prep.B_u.copy()
+    h = 0.5 * prep.dt_u * prep.dt_u
+    for i in range(3):
+        Bt[:, i, i] -= h
+    return Bt
+
+
+def camera_positions(prep: Prepared, z: np.ndarray) -> np.ndarray:
+    """p_C (N, 3) in RCS: V z - c, evaluated per (time, camera) pair; z = (v0, g0, [b_a])."""
+    tp = prep.dt_u[prep.combo_u]
+    pc = tp[:, None] * z[0:3] + (0.5 * tp * tp)[:, None] * z[3:6] - prep.c_pair
+    if z.shape[0] == 9:
+        pc -= prep.B_u[prep.combo_u] @ z[6:9]
+    return pc[prep.cinv]
+
+
+def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
+              kinematics=None, gates: QualityGates | None = None, outliers=None) -> ClosedFormResult:
+    """Closed-form visual-inertial structure from motion, point-to-observation (the paper).
+
+    window: IMU + rig + observations; RCS = IMU frame at window.t0.
+    acc_bias: estimate the accelerometer bias (9x9 system) instead of 6x6.
+    gravity: |g0| to enforce, m/s^2; None solves unconstrained.
+    gyro_bias (3,) rad/s: known gyroscope bias removed before integration.
+    kinematics: object with ``at(t) -> KinematicTerms`` replacing IMU
+    integration (exact-algebra tests, external integrators).
+    gates: :class:`QualityGates` (defaults documented there).
+    outliers: optional :class:`OutlierConfig` for residual-based track rejection.
+
+    Returns a :class:`ClosedFormResult`; expected failures (weak excitation,
+    degenerate geometry) set ``ok=False`` with a status and reason.
+    """
+    if outliers is not None:
+        from .outliers import solve_with_outliers
+        return solve_with_outliers(solve_p2o, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
+                                   kinematics=kinematics, gates=gates, config=outliers)
+    t_start = time.perf_counter()
+    gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
+    kin = make_kinematics(window, kinematics, bg)
+    t1 = time.perf_counter()
+    prep = prepare(window, kin)
+    nz = 9 if acc_bias else 6
+    A, b, HF, He = p2o_system(prep, nz)
+    t2 = time.perf_counter()
+    sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
+    points = HF @ sol.z_internal - He
+    z = sol.z
+    p_c = camera_positions(prep, z)
+    d = points[prep.pid_inv] - p_c
+    depths = np.einsum("ni,ni->n", prep.q, d)
+    r = d - depths[:, None] * prep.q
+    residual_rms = float(np.sqrt(np.mean(np.einsum("ni,ni->n", r, r))))
+    t3 = time.perf_counter()
+    return assemble(solver="p2o", window=window, kin=kin, prep=prep, z=z, z_free=sol.z_free, cond=sol.cond,
+                    points=points, depths=depths, residual_rms=residual_rms, acc_bias=acc_bias, gamma=gamma,
+                    gyro_bias=bg, gates=gates, timings=(t1 - t_start, t2 - t1, t3 - t2, t_start),
+                    solved=sol.ok)
