@@ -100,11 +100,12 @@ def test_rolling_shutter_row_times_matter():
 def test_accelerometer_bias_800hz(solver):
     ba = np.array([0.1, -0.06, 0.08])
     seq = make_sequence(seed=31, imu_rate=800.0, noise=ImuNoise(acc_bias=tuple(ba)))
-    for start in (30, 50):
+    for start in (30, 40, 50):
         sw = seq.window(start, 5, 3, rng=np.random.default_rng(start))
         res = solver(sw.window, acc_bias=True)
         assert res.ok, res.reason
-        assert res.diagnostics.rotation_axes_deg > 1.0  # rotation about >= 2 axes
+        # rotation about >= 2 axes: ~9-12 deg in all, ~1 deg peak-to-peak about a second axis
+        assert res.diagnostics.rotation_deg > 8.0 and res.diagnostics.rotation_axes_deg > 0.8
         ve, ge, _ = errors(res, sw.truth)
         assert ve < 0.001 and ge < 0.1
         assert np.linalg.norm(res.acc_bias - ba) < 0.02

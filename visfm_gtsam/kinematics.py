@@ -39,6 +39,7 @@ import numpy as np
 
 from .lie import quat_cumprod, quat_exp, quat_to_rot, so3_exp
 from .types import ImuData
+from .backend import resolve
 from .errors import InputError
 
 __all__ = ["KinematicTerms", "Kinematics", "ImuKinematics", "integrate_imu"]
@@ -71,7 +72,7 @@ class ImuKinematics:
     Query with :meth:`at` for any times in [t0, t_end].
     """
 
-    def __init__(self, imu: ImuData, t0: float, t_end: float, gyro_bias=None):
+    def __init__(self, imu: ImuData, t0: float, t_end: float, gyro_bias=None, backend: str | None = None):
         if t_end < t0:
             raise InputError("t_end", f">= t0 = {t0!r}", repr(t_end))
         if imu.t[0] > t0 + 1e-12 or imu.t[-1] < t_end - 1e-12:
@@ -80,6 +81,13 @@ class ImuKinematics:
         self.t_end = float(t_end)
         bg = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).reshape(3)
         self.gyro_bias = bg
+        self.backend = resolve(backend)
+        if self.backend == "numba":
+            from . import _kernels
+            tg, w, f = _kernels.build_grid(imu.t, imu.gyro, imu.acc, self.t0, self.t_end, bg)
+            self._grid, self._w, self._f = tg, w, f
+            self._R, self._y, self._Vy, self._Sy, self._VR, self._SR = _kernels.integrate(tg, w, f)
+            return
         ts = imu.t
         i0 = int(np.searchsorted(ts, t0, side="right"))  # first sample strictly after t0
         i1 = int(np.searchsorted(ts, t_end, side="left"))  # first sample >= t_end
@@ -122,6 +130,10 @@ class ImuKinematics:
             SR[1:] = np.cumsum(dSR, axis=0)
         self._R, self._y, self._Vy, self._Sy, self._VR, self._SR = R, y, Vy, Sy, VR, SR
 
+    def arrays(self) -> tuple:
+        """(grid, w, f, R, y, Vy, Sy, VR, SR): the integrated nodes, for compiled kernels."""
+        return self._grid, self._w, self._f, self._R, self._y, self._Vy, self._Sy, self._VR, self._SR
+
     @property
     def grid(self) -> np.ndarray:
         """Integration nodes (absolute times), s."""
@@ -135,6 +147,10 @@ class ImuKinematics:
         if t.size and (t.min() < self.t0 - eps or t.max() > self.t_end + eps):
             raise InputError("t", f"query times in [{self.t0!r}, {self.t_end!r}]",
                              f"[{t.min()!r}, {t.max()!r}]")
+        if self.backend == "numba":
+            from . import _kernels
+            R, S, B = _kernels.eval_terms(np.ascontiguousarray(t), *self.arrays())
+            return KinematicTerms(t - self.t0, R, S, B)
         n = tg.shape[0]
         if n == 1:
             m = t.shape[0]
@@ -160,6 +176,9 @@ class ImuKinematics:
         ``v_I(t) = v0 + dt g0 + Vy(t) - VR(t) b_a`` in RCS.
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.backend == "numba":
+            from . import _kernels
+            return _kernels.eval_velocity(np.ascontiguousarray(t), *self.arrays())
         tg = self._grid
         n = tg.shape[0]
         if n == 1:
@@ -197,6 +216,6 @@ def _lerp_sample(imu: ImuData, t: float) -> tuple[np.ndarray, np.ndarray]:
             imu.acc[j] + a * (imu.acc[j + 1] - imu.acc[j]))
 
 
-def integrate_imu(imu: ImuData, t0: float, t_end: float, gyro_bias=None) -> ImuKinematics:
+def integrate_imu(imu: ImuData, t0: float, t_end: float, gyro_bias=None, backend: str | None = None) -> ImuKinematics:
     """Shorthand for :class:`ImuKinematics`."""
-    return ImuKinematics(imu, t0, t_end, gyro_bias)
+    return ImuKinematics(imu, t0, t_end, gyro_bias, backend)

@@ -15,6 +15,7 @@ stored as read-only float64/int64 copies.  Conventions (see DESIGN.md):
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -390,10 +391,12 @@ class Window:
         """Latest observation time, s."""
         return float(self.obs.t.max())
 
-    @property
+    @functools.cached_property
     def frame_times(self) -> np.ndarray:
         """Distinct frame (start) times in the window, sorted, s."""
-        return np.unique(self.obs.frame_t)
+        ft = np.unique(self.obs.frame_t)
+        ft.setflags(write=False)
+        return ft
 
     @property
     def n_frames(self) -> int:

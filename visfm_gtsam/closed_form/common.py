@@ -68,11 +68,11 @@ def check_common_args(window, acc_bias, gravity, gyro_bias, kinematics):
     return gamma, bg
 
 
-def make_kinematics(window: Window, kinematics, gyro_bias):
+def make_kinematics(window: Window, kinematics, gyro_bias, backend: str = "numpy"):
     """The injected kinematics, or second-order IMU integration over the window."""
     if kinematics is not None:
         return kinematics
-    return ImuKinematics(window.imu, window.t0, window.t_end, gyro_bias)
+    return ImuKinematics(window.imu, window.t0, window.t_end, gyro_bias, backend)
 
 
 def gravity_hint(prep: Prepared) -> np.ndarray:
@@ -134,41 +134,55 @@ def prepare(window: Window, kin) -> Prepared:
 # ------------------------------------------------------------------ diagnostics
 
 
-def _parallax_deg(prep: Prepared) -> float:
+def parallax_deg(prep: Prepared) -> float:
     """Median over points of twice the largest angle between a ray and the point's mean ray."""
     qs = segment_sum(prep.q, prep)
     qs /= np.maximum(np.linalg.norm(qs, axis=1, keepdims=True), 1e-300)
     cosang = np.einsum("ni,ni->n", prep.q, qs[prep.pid_inv])
-    ang = np.arccos(np.clip(cosang, -1.0, 1.0))
-    angs = ang if prep.order is None else ang[prep.order]
-    per_point = np.maximum.reduceat(angs, prep.starts)
+    cs = cosang if prep.order is None else cosang[prep.order]
+    per_point = np.arccos(np.clip(np.minimum.reduceat(cs, prep.starts), -1.0, 1.0))
     return float(np.degrees(2.0 * np.median(per_point)))
 
 
-def _rotation_deg(prep: Prepared) -> tuple[float, float]:
-    phi = so3_log(prep.R_u)
-    ang = np.linalg.norm(phi, axis=1)
-    if phi.shape[0] < 2:
-        return float(np.degrees(ang.max(initial=0.0))), 0.0
-    s = np.linalg.svd(phi - phi.mean(axis=0), compute_uv=False)
-    second = s[1] / np.sqrt(phi.shape[0]) * 2.0  # ~peak-to-peak about the second axis
-    return float(np.degrees(ang.max())), float(np.degrees(second))
+def rotation_diagnostics(kin, R_at_obs_times: np.ndarray | None = None) -> tuple[float, float]:
+    """(largest rotation from the reference, deg; ~peak-to-peak rotation about the second axis, deg).
+
+    Over the IMU integration nodes (independent of the observations); for
+    injected kinematics, over the rotations at the observation times.
+    """
+    if isinstance(kin, ImuKinematics):
+        R = kin.rotations
+        if kin.backend == "numba":
+            from .. import _kernels
+            mx, cov = _kernels.rotation_stats(R)
+            ev = np.linalg.eigvalsh(cov)
+            return float(np.degrees(mx)), float(np.degrees(2.0 * np.sqrt(max(ev[1], 0.0))))
+    else:
+        R = R_at_obs_times
+    if R is None or R.shape[0] == 0:
+        return float("nan"), float("nan")
+    phi = so3_log(R)
+    mx = float(np.linalg.norm(phi, axis=1).max())
+    ev = np.linalg.eigvalsh(np.cov(phi.T, bias=True)) if phi.shape[0] > 1 else np.zeros(3)
+    return float(np.degrees(mx)), float(np.degrees(2.0 * np.sqrt(max(ev[1], 0.0))))
 
 
 def _acc_excitation(kin, window: Window, g0, b_a) -> float:
     """RMS variation of the mean linear acceleration between consecutive frames, m/s^2."""
-    if not isinstance(kin, ImuKinematics) or not np.all(np.isfinite(g0)):
+    # the mean acceleration over [t_i, t_i+1] is (Vy_i+1 - Vy_i)/dt + g0: g0 drops out of the variation
+    if not isinstance(kin, ImuKinematics):
         return float("nan")
     ft = window.frame_times
-    ft = ft[(ft >= kin.t0) & (ft <= kin.t_end)]
+    if ft[0] < kin.t0:
+        ft = ft[ft >= kin.t0]
     if ft.shape[0] < 3:
         return float("nan")
     Vy, VR = kin.velocity_terms(ft)
     if b_a is not None:
         Vy = Vy - VR @ b_a
-    dt = np.diff(ft)
-    a = np.diff(Vy, axis=0) / dt[:, None] + g0
-    return float(np.sqrt(np.mean(np.sum((a - a.mean(axis=0)) ** 2, axis=1))))
+    a = (Vy[1:] - Vy[:-1]) / (ft[1:] - ft[:-1])[:, None]
+    a -= a.mean(axis=0)
+    return float(np.sqrt(np.einsum("ij,ij->", a, a) / a.shape[0]))
 
 
 def _rig_has_baseline(window: Window) -> bool:
@@ -176,7 +190,7 @@ def _rig_has_baseline(window: Window) -> bool:
     return bool(p.shape[0] > 1 and np.linalg.norm(p - p[0], axis=1).max() > 1e-3)
 
 
-def evaluate_gates(gates: QualityGates, *, window: Window, prep: Prepared, acc_bias: bool,
+def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bias: bool,
                    gamma: float | None, cond: float, cheirality: float, g_free: np.ndarray,
                    excitation: float, rot_deg: float, rot_axes_deg: float,
                    parallax_deg: float) -> tuple[Status, str]:
@@ -188,8 +202,8 @@ def evaluate_gates(gates: QualityGates, *, window: Window, prep: Prepared, acc_b
     if nf < need:
         fails.append((Status.TOO_FEW_FRAMES, f"{nf} frames, need {need} for a "
                       f"{'multi-camera' if multi else 'single-camera'} {'biased' if acc_bias else 'unbiased'} model"))
-    if prep.point_ids.shape[0] < gates.min_points:
-        fails.append((Status.TOO_FEW_POINTS, f"{prep.point_ids.shape[0]} points, need {gates.min_points}"))
+    if n_points < gates.min_points:
+        fails.append((Status.TOO_FEW_POINTS, f"{n_points} points, need {gates.min_points}"))
     if parallax_deg < gates.min_parallax_deg:
         fails.append((Status.LOW_PARALLAX, f"median parallax {parallax_deg:.3g} deg < {gates.min_parallax_deg:g} deg"))
     if not multi and np.isfinite(excitation) and excitation < gates.min_acc_excitation:
@@ -217,39 +231,42 @@ def evaluate_gates(gates: QualityGates, *, window: Window, prep: Prepared, acc_b
     return fails[0][0], "; ".join(r for _, r in fails)
 
 
-def assemble(*, solver: str, window: Window, kin, prep: Prepared, z: np.ndarray, z_free: np.ndarray,
-             cond: float, points: np.ndarray, depths: np.ndarray, residual_rms: float, acc_bias: bool,
-             gamma: float | None, gyro_bias, gates: QualityGates | None, timings: tuple,
-             solved: bool, inliers=None, n_outliers: int = 0) -> ClosedFormResult:
+def assemble(*, solver: str, window: Window, kin, z: np.ndarray, z_free: np.ndarray, cond: float,
+             point_ids: np.ndarray, points: np.ndarray, depths: np.ndarray, residual_rms: float,
+             acc_bias: bool, gamma: float | None, gyro_bias, gates: QualityGates | None, timings: tuple,
+             solved: bool, parallax: float, rotation: tuple[float, float],
+             inliers=None, n_outliers: int = 0) -> ClosedFormResult:
+    """Gate the solution and pack it with its diagnostics."""
     t_int, t_build, t_solve, t_start = timings
     v0, g0 = z[0:3].copy(), z[3:6].copy()
     ba = z[6:9].copy() if acc_bias else np.zeros(3)
     g_free = z_free[3:6].copy() if z_free.shape[0] >= 6 else np.full(3, np.nan)
-    finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(points)))
+    finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(points)) and np.all(np.isfinite(depths)))
     cheir = float(np.mean(depths > 0)) if finite else float("nan")
-    rot_deg, rot_axes = _rotation_deg(prep)
-    parallax = _parallax_deg(prep)
+    rot_deg, rot_axes = rotation
     excitation = _acc_excitation(kin, window, g0, ba if acc_bias else None)
     gates = DEFAULT_GATES if gates is None else gates
+    n_obs = int(depths.shape[0])
     if not solved or not finite:
         status, reason = (Status.ILL_CONDITIONED,
                           f"reduced system numerically singular (condition number {cond:.3g})")
     else:
-        status, reason = evaluate_gates(gates, window=window, prep=prep, acc_bias=acc_bias, gamma=gamma,
-                                        cond=cond, cheirality=cheir, g_free=g_free, excitation=excitation,
-                                        rot_deg=rot_deg, rot_axes_deg=rot_axes, parallax_deg=parallax)
+        status, reason = evaluate_gates(gates, window=window, n_points=int(point_ids.shape[0]), acc_bias=acc_bias,
+                                        gamma=gamma, cond=cond, cheirality=cheir, g_free=g_free,
+                                        excitation=excitation, rot_deg=rot_deg, rot_axes_deg=rot_axes,
+                                        parallax_deg=parallax)
     t_end = time.perf_counter()
     diag = ClosedFormDiagnostics(
         cond=float(cond), cheirality=cheir, residual_rms=float(residual_rms), gravity_unconstrained=g_free,
         acc_excitation=excitation, rotation_deg=rot_deg, rotation_axes_deg=rot_axes, parallax_deg=parallax,
-        n_observations=int(prep.n), n_points=int(prep.point_ids.shape[0]), n_frames=int(window.n_frames),
+        n_observations=n_obs, n_points=int(point_ids.shape[0]), n_frames=int(window.n_frames),
         n_outliers=int(n_outliers), t_integrate=t_int, t_build=t_build, t_solve=t_solve,
         t_total=t_end - t_start)
     bg = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
     for a in (v0, g0, ba, points, depths):
         a.setflags(write=False)
     return ClosedFormResult(
-        v0=v0, g0=g0, acc_bias=ba, point_ids=prep.point_ids, points=points, depths=depths,
+        v0=v0, g0=g0, acc_bias=ba, point_ids=point_ids, points=points, depths=depths,
         ok=status is Status.OK, status=status, reason=reason, solver=solver, t0=float(window.t0),
         gyro_bias=bg, acc_bias_estimated=bool(acc_bias),
-        inliers=np.ones(prep.n, dtype=bool) if inliers is None else inliers, diagnostics=diag)
+        inliers=np.ones(n_obs, dtype=bool) if inliers is None else inliers, diagnostics=diag)

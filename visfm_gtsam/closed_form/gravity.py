@@ -16,6 +16,7 @@ No iteration on z itself: the answer is exact up to the 1-D root.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,23 +80,28 @@ def sphere_constrained_min(M: np.ndarray, m: np.ndarray, gamma: float,
                 tau = -tau
             return g + tau * e0, float(d[0])
 
-    # phi(mu) = 1/|g(mu)| - 1/gamma decreases on (-inf, d0): phi(lo) >= 0 >= phi(hi)
-    b0 = max(abs(beta[0]), tiny * gamma)
-    lo = d[0] - nb / gamma
-    hi = d[0] - b0 / gamma
+    # phi(mu) = 1/|g(mu)| - 1/gamma decreases on (-inf, d0): phi(lo) >= 0 >= phi(hi).
+    # Scalar safeguarded Newton in plain floats (3 terms; numpy per step costs more than the math).
+    b0 = max(abs(float(beta[0])), tiny * gamma)
+    d0, d1, d2 = (float(x) for x in d)
+    e0, e1, e2 = (float(x) for x in beta)
+    lo = d0 - nb / gamma
+    hi = d0 - b0 / gamma
     mu = lo
+    inv_gamma = 1.0 / gamma
     for _ in range(200):
-        r = beta / (d - mu)
-        n2 = float(r @ r)
-        n = np.sqrt(n2)
-        phi = 1.0 / n - 1.0 / gamma
+        a0, a1, a2 = d0 - mu, d1 - mu, d2 - mu
+        r0, r1, r2 = e0 / a0, e1 / a1, e2 / a2
+        n2 = r0 * r0 + r1 * r1 + r2 * r2
+        n = math.sqrt(n2)
+        phi = 1.0 / n - inv_gamma
         if phi > 0:
             lo = mu
         elif phi < 0:
             hi = mu
         if abs(phi) * gamma <= 4e-16 or hi - lo <= 1e-15 * max(1.0, abs(mu)):
             break
-        dphi = -float(np.sum(r * r / (d - mu))) / (n2 * n)
+        dphi = -(r0 * r0 / a0 + r1 * r1 / a1 + r2 * r2 / a2) / (n2 * n)
         new = mu - phi / dphi if dphi != 0 else 0.5 * (lo + hi)
         if not (lo < new < hi):
             new = 0.5 * (lo + hi)

@@ -26,7 +26,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..types import ClosedFormResult, Window
-from .common import Prepared, assemble, check_common_args, gravity_hint, make_kinematics, prepare, segment_sum
+from ..backend import resolve
+from .common import (Prepared, assemble, check_common_args, gravity_hint, make_kinematics, parallax_deg, prepare,
+                     rotation_diagnostics, segment_sum)
 from .gates import QualityGates
 from .gravity import QuadraticSolution, solve_reduced
 from .p2o import bias_basis, camera_positions
@@ -67,15 +69,20 @@ def o2o_system(prep: Prepared, nz: int, t: np.ndarray, cam: np.ndarray):
 
 
 def solve_o2o(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
-              kinematics=None, gates: QualityGates | None = None, outliers=None) -> ClosedFormResult:
-    """Observation-to-observation closed form (the paper's baseline); same calling convention as :func:`solve_p2o`."""
+              kinematics=None, gates: QualityGates | None = None, outliers=None,
+              backend: str | None = None) -> ClosedFormResult:
+    """Observation-to-observation closed form (the paper's baseline); same calling convention as :func:`solve_p2o`.
+
+    ``backend`` only selects the IMU integration (shared with p2o); the
+    pairwise system is always built with numpy and solved with scipy.sparse.
+    """
     if outliers is not None:
         from .outliers import solve_with_outliers
         return solve_with_outliers(solve_o2o, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
-                                   kinematics=kinematics, gates=gates, config=outliers)
+                                   kinematics=kinematics, gates=gates, config=outliers, backend=backend)
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
-    kin = make_kinematics(window, kinematics, bg)
+    kin = make_kinematics(window, kinematics, bg, resolve(backend) if kinematics is None else "numpy")
     t1 = time.perf_counter()
     prep = prepare(window, kin)
     nz = 9 if acc_bias else 6
@@ -123,7 +130,8 @@ def solve_o2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
         points = np.full((prep.point_ids.shape[0], 3), np.nan)
         residual_rms = float("nan")
     t3 = time.perf_counter()
-    return assemble(solver="o2o", window=window, kin=kin, prep=prep, z=z, z_free=sol.z_free, cond=sol.cond,
-                    points=points, depths=depths, residual_rms=residual_rms, acc_bias=acc_bias, gamma=gamma,
-                    gyro_bias=bg, gates=gates, timings=(t1 - t_start, t2 - t1, t3 - t2, t_start),
-                    solved=solved and sol.ok)
+    return assemble(solver="o2o", window=window, kin=kin, z=z, z_free=sol.z_free, cond=sol.cond,
+                    point_ids=prep.point_ids, points=points, depths=depths, residual_rms=residual_rms,
+                    acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
+                    timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=solved and sol.ok,
+                    parallax=parallax_deg(prep), rotation=rotation_diagnostics(kin, prep.R_u))

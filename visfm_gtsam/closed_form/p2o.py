@@ -31,7 +31,9 @@ import time
 import numpy as np
 
 from ..types import ClosedFormResult, Window
-from .common import Prepared, assemble, check_common_args, gravity_hint, make_kinematics, prepare, segment_sum
+from ..backend import resolve
+from .common import (Prepared, assemble, check_common_args, gravity_hint, make_kinematics, parallax_deg, prepare,
+                     rotation_diagnostics, segment_sum)
 from .gates import QualityGates
 from .gravity import solve_reduced
 
@@ -175,7 +177,8 @@ def camera_positions(prep: Prepared, z: np.ndarray) -> np.ndarray:
 
 
 def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
-              kinematics=None, gates: QualityGates | None = None, outliers=None) -> ClosedFormResult:
+              kinematics=None, gates: QualityGates | None = None, outliers=None,
+              backend: str | None = None) -> ClosedFormResult:
     """Closed-form visual-inertial structure from motion, point-to-observation (the paper).
 
     window: IMU + rig + observations; RCS = IMU frame at window.t0.
@@ -186,6 +189,8 @@ def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
     integration (exact-algebra tests, external integrators).
     gates: :class:`QualityGates` (defaults documented there).
     outliers: optional :class:`OutlierConfig` for residual-based track rejection.
+    backend: "numpy" (reference), "numba" (compiled) or None (auto, see
+    :mod:`visfm_gtsam.backend`).
 
     Returns a :class:`ClosedFormResult`; expected failures (weak excitation,
     degenerate geometry) set ``ok=False`` with a status and reason.
@@ -193,25 +198,46 @@ def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
     if outliers is not None:
         from .outliers import solve_with_outliers
         return solve_with_outliers(solve_p2o, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
-                                   kinematics=kinematics, gates=gates, config=outliers)
+                                   kinematics=kinematics, gates=gates, config=outliers, backend=backend)
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
-    kin = make_kinematics(window, kinematics, bg)
+    backend = resolve(backend)
+    if kinematics is not None:
+        backend = "numpy"  # injected kinematics are evaluated through their own at()
+    kin = make_kinematics(window, kinematics, bg, backend)
     t1 = time.perf_counter()
-    prep = prepare(window, kin)
     nz = 9 if acc_bias else 6
-    A, b, HF, He = p2o_system(prep, nz)
-    t2 = time.perf_counter()
-    sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
-    points = HF @ sol.z_internal - He
-    z = sol.z
-    p_c = camera_positions(prep, z)
-    d = points[prep.pid_inv] - p_c
-    depths = np.einsum("ni,ni->n", prep.q, d)
-    r = d - depths[:, None] * prep.q
-    residual_rms = float(np.sqrt(np.mean(np.einsum("ni,ni->n", r, r))))
+    if backend == "numba":
+        from .. import _kernels
+        obs = window.obs
+        pidx, point_ids, counts = _kernels.point_index(obs.point_id)
+        A, b, K, k, q, cc, Bobs, qsum = _kernels.p2o_accumulate(
+            obs.t, obs.cam, pidx, point_ids.shape[0], obs.xy, window.rig.R_imu_cam, window.rig.p_imu_cam,
+            window.t0, nz, *kin.arrays())
+        t2 = time.perf_counter()
+        sol = solve_reduced(A, b, gamma, hint=-kin.at(np.array([window.t_end])).S[0], biased=acc_bias)
+        points = K @ sol.z_internal - k
+        depths, ss, par = _kernels.p2o_backsubstitute(obs.t, pidx, q, cc, Bobs, points, sol.z_internal,
+                                                      window.t0, qsum)
+        residual_rms = float(np.sqrt(ss / depths.shape[0]))
+        parallax = float(np.degrees(par))
+        rotation = rotation_diagnostics(kin)
+    else:
+        prep = prepare(window, kin)
+        point_ids = prep.point_ids
+        A, b, K, k = p2o_system(prep, nz)
+        t2 = time.perf_counter()
+        sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
+        points = K @ sol.z_internal - k
+        d = points[prep.pid_inv] - camera_positions(prep, sol.z)
+        depths = np.einsum("ni,ni->n", prep.q, d)
+        r = d - depths[:, None] * prep.q
+        residual_rms = float(np.sqrt(np.mean(np.einsum("ni,ni->n", r, r))))
+        parallax = parallax_deg(prep)
+        rotation = rotation_diagnostics(kin, prep.R_u)
     t3 = time.perf_counter()
-    return assemble(solver="p2o", window=window, kin=kin, prep=prep, z=z, z_free=sol.z_free, cond=sol.cond,
-                    points=points, depths=depths, residual_rms=residual_rms, acc_bias=acc_bias, gamma=gamma,
-                    gyro_bias=bg, gates=gates, timings=(t1 - t_start, t2 - t1, t3 - t2, t_start),
-                    solved=sol.ok)
+    return assemble(solver="p2o", window=window, kin=kin, z=sol.z, z_free=sol.z_free, cond=sol.cond,
+                    point_ids=point_ids, points=points, depths=depths, residual_rms=residual_rms,
+                    acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
+                    timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=sol.ok,
+                    parallax=parallax, rotation=rotation)
