@@ -496,7 +496,7 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
 
 @njit(cache=True)
 def p2o_backsubstitute(t, pidx, q, cc, Bobs, points, zi, t0, qsum):
-    """Depths (N,), sum of squared point-to-ray residuals, median over points of the parallax (rad).
+    """Depths (N,), point-to-ray residual vectors (N, 3), median over points of the parallax (rad).
 
     Parallax of a point: twice the largest angle between one of its rays and its mean ray.
     """
@@ -504,7 +504,7 @@ def p2o_backsubstitute(t, pidx, q, cc, Bobs, points, zi, t0, qsum):
     M = points.shape[0]
     nz = zi.shape[0]
     depths = np.empty(N)
-    ss = 0.0
+    res = np.empty((N, 3))
     mincos = np.ones(M)
     mean = np.empty((M, 3))
     for j in range(M):
@@ -530,13 +530,15 @@ def p2o_backsubstitute(t, pidx, q, cc, Bobs, points, zi, t0, qsum):
         r0 = d0 - lam * q[n, 0]
         r1 = d1 - lam * q[n, 1]
         r2 = d2 - lam * q[n, 2]
-        ss += r0 * r0 + r1 * r1 + r2 * r2
+        res[n, 0] = r0
+        res[n, 1] = r1
+        res[n, 2] = r2
         cs = q[n, 0] * mean[j, 0] + q[n, 1] * mean[j, 1] + q[n, 2] * mean[j, 2]
         if cs < mincos[j]:
             mincos[j] = cs
     for j in range(M):
         mincos[j] = np.arccos(max(mincos[j], -1.0))
-    return depths, ss, 2.0 * np.median(mincos)
+    return depths, res, 2.0 * np.median(mincos)
 
 
 @njit(cache=True)

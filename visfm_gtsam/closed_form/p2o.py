@@ -199,6 +199,11 @@ def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
         from .outliers import solve_with_outliers
         return solve_with_outliers(solve_p2o, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
                                    kinematics=kinematics, gates=gates, config=outliers, backend=backend)
+    return _solve(window, acc_bias, gravity, gyro_bias, kinematics, gates, backend)[0]
+
+
+def _solve(window, acc_bias, gravity, gyro_bias, kinematics, gates, backend):
+    """solve_p2o without the outlier stage; also returns the point-to-ray residuals (N, 3), m."""
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
     backend = resolve(backend)
@@ -217,9 +222,8 @@ def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
         t2 = time.perf_counter()
         sol = solve_reduced(A, b, gamma, hint=-kin.at(np.array([window.t_end])).S[0], biased=acc_bias)
         points = K @ sol.z_internal - k
-        depths, ss, par = _kernels.p2o_backsubstitute(obs.t, pidx, q, cc, Bobs, points, sol.z_internal,
-                                                      window.t0, qsum)
-        residual_rms = float(np.sqrt(ss / depths.shape[0]))
+        depths, r, par = _kernels.p2o_backsubstitute(obs.t, pidx, q, cc, Bobs, points, sol.z_internal,
+                                                     window.t0, qsum)
         parallax = float(np.degrees(par))
         rotation = rotation_diagnostics(kin)
     else:
@@ -232,12 +236,13 @@ def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
         d = points[prep.pid_inv] - camera_positions(prep, sol.z)
         depths = np.einsum("ni,ni->n", prep.q, d)
         r = d - depths[:, None] * prep.q
-        residual_rms = float(np.sqrt(np.mean(np.einsum("ni,ni->n", r, r))))
         parallax = parallax_deg(prep)
         rotation = rotation_diagnostics(kin, prep.R_u)
+    residual_rms = float(np.sqrt(np.einsum("ni,ni->", r, r) / r.shape[0]))
     t3 = time.perf_counter()
-    return assemble(solver="p2o", window=window, kin=kin, z=sol.z, z_free=sol.z_free, cond=sol.cond,
-                    point_ids=point_ids, points=points, depths=depths, residual_rms=residual_rms,
-                    acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
-                    timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=sol.ok,
-                    parallax=parallax, rotation=rotation)
+    res = assemble(solver="p2o", window=window, kin=kin, z=sol.z, z_free=sol.z_free, cond=sol.cond,
+                   point_ids=point_ids, points=points, depths=depths, residual_rms=residual_rms,
+                   acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
+                   timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=sol.ok,
+                   parallax=parallax, rotation=rotation)
+    return res, r

@@ -1,0 +1,7 @@
+"""GTSAM side: factor graph seeded from the closed form, LM refinement, hand-off (the only gtsam importer)."""
+
+from .build import GraphConfig, ImuNoiseModel, WindowGraph, build_graph, gravity_aligned_rotation
+from .refine import IterationRecord, RefineConfig, RefineResult, read_state, refine
+
+__all__ = ["GraphConfig", "ImuNoiseModel", "WindowGraph", "build_graph", "gravity_aligned_rotation",
+           "IterationRecord", "RefineConfig", "RefineResult", "read_state", "refine"]

@@ -1,0 +1,40 @@
+"""Gyroscope-bias estimation by minimising the p2o residual over b_g."""
+
+import numpy as np
+import pytest
+
+from visfm_gtsam import solve_p2o
+from visfm_gtsam.closed_form.gyro_bias import estimate_gyro_bias
+from visfm_gtsam.metrics import gravity_error_deg, velocity_error
+from visfm_gtsam.sim import ImuNoise
+
+from conftest import make_sequence
+
+
+@pytest.mark.parametrize("bg", [[0.01, -0.005, 0.008], [0.05, 0.03, -0.08]])
+def test_recovers_simulated_gyro_bias(bg):
+    bg = np.array(bg)
+    seq = make_sequence(seed=71, imu_rate=200.0, rng_seed=4,
+                        noise=ImuNoise(gyro_bias=tuple(bg), gyro_noise_density=1.7e-4, acc_noise_density=2e-3))
+    errs, gain_v, gain_g = [], [], []
+    for start in (20, 60, 100):
+        sw = seq.window(start, 7, 3, rng=np.random.default_rng(start), sigma_px=0.5)
+        est = estimate_gyro_bias(sw.window)
+        assert est.converged and est.result.ok
+        assert est.cost <= est.cost0
+        errs.append(np.linalg.norm(est.gyro_bias - bg) / np.linalg.norm(bg))
+        plain = solve_p2o(sw.window)
+        gain_v.append(velocity_error(plain.v0, sw.truth.v0) - velocity_error(est.result.v0, sw.truth.v0))
+        gain_g.append(gravity_error_deg(plain.g0, sw.truth.g0) - gravity_error_deg(est.result.g0, sw.truth.g0))
+        assert 4 <= est.n_solves <= 60
+    assert np.mean(errs) < 0.2, errs
+    assert np.mean(gain_v) > 0 and np.mean(gain_g) > 0, (gain_v, gain_g)
+
+
+def test_noise_free_estimate_is_exact_to_integration_error():
+    bg = np.array([0.02, -0.01, 0.03])
+    seq = make_sequence(seed=72, imu_rate=800.0, noise=ImuNoise(gyro_bias=tuple(bg)))
+    sw = seq.window(30, 5, 3, rng=np.random.default_rng(0))
+    est = estimate_gyro_bias(sw.window)
+    assert np.linalg.norm(est.gyro_bias - bg) < 1e-4
+    assert np.allclose(est.result.gyro_bias, est.gyro_bias)

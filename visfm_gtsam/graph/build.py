@@ -1,0 +1,301 @@
+"""A GTSAM factor graph seeded from a closed-form solution (the paper's Sec. V).
+
+Layout, in the vocabulary a GTSAM user expects (``gtsam.symbol_shorthand``):
+
+* X(i) ``Pose3`` (IMU/body in the world), V(i) velocity, B(i)
+  ``imuBias.ConstantBias`` for every keyframe i, L(j) ``Point3`` for landmark
+  id j.  Keyframes are the window's frame times (the first-row time of a
+  rolling-shutter image).
+* World ("nav") frame W: gravity-aligned (``g_W = [0, 0, -|g|]``, as
+  ``PreintegrationParams.MakeSharedU``), origin at the RCS origin (IMU at t0)
+  and the RCS yaw: W's x axis is the RCS x axis projected on the horizontal.
+* Initial values: every keyframe's pose and velocity from the closed form
+  (v0, g0, b_a, b_g) propagated through the IMU -- never from ground truth;
+  landmarks from the closed-form points.
+* ``CombinedImuFactor`` between consecutive keyframes.  The preintegration is
+  fed consistently with the second-order kinematics of the closed form: for
+  each integration interval h the gyro sample is the midpoint
+  ``(w_k + w_k+1)/2`` (so the rotation equals the closed form's midpoint rule)
+  and the accelerometer sample is ``(f_k + dR f_k+1)/2`` expressed in the
+  interval's start frame (``dR = Exp(w_mid h)``), which makes gtsam's
+  start-of-interval update reproduce the trapezoidal velocity exactly and the
+  position to second order.  Raw samples would carry a first-order error.
+* ``GenericProjectionFactorCal3_S2`` for every observation, measured in
+  normalized coordinates (``Cal3_S2(1, 1, 0, 0, 0)``, sigma = pixel sigma / fx),
+  ``noiseModel.Robust(Cauchy(k), Isotropic(2, sigma))``, the camera-IMU
+  extrinsic as ``body_P_sensor``.  Rolling shutter: an observation taken
+  ``d = t - t_frame`` after its keyframe gets
+  ``body_P_sensor = T_b(t_frame) b(t) * T_imu_cam``, the body motion over ``d``
+  computed once from the IMU and the seed velocity and gravity (rotation exact
+  up to the gyro-bias error; translation error ~ |dv| d, below 1 mm for a
+  5 cm/s seed error over a 10 ms readout).
+* Gauge: a prior on X(0) whose information is tight on position and on
+  rotation about the world vertical (yaw) and loose (``tilt_sigma``) on the two
+  tilt axes, so roll/pitch -- i.e. the gravity direction -- move with the data;
+  |g| is fixed by the nav frame.  Bias prior on B(0) (a held bias gets a
+  ``hold_sigma`` prior).
+* Landmarks are only added with >= ``min_track_length`` observations, a finite
+  seed position and positive seed depths in every view (gtsam's projection
+  factor silently returns zero Jacobians behind the camera).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, L, V, X
+
+from .._checks import finite_scalar
+from ..errors import InputError
+from ..kinematics import ImuKinematics
+from ..lie import so3_exp
+from ..types import ClosedFormResult, Window
+
+__all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
+           "preintegrate", "make_preintegration_params"]
+
+
+@dataclass(frozen=True)
+class ImuNoiseModel:
+    """Continuous-time IMU noise (defaults: the EuRoC ADIS16448 calibration).
+
+    Densities in rad/s/sqrt(Hz) and m/s^2/sqrt(Hz); random walks in
+    rad/s^2/sqrt(Hz) and m/s^3/sqrt(Hz); ``integration_sigma`` (m/s^2/sqrt(Hz))
+    is gtsam's integration uncertainty.
+    """
+
+    gyro_noise_density: float = 1.6968e-4
+    acc_noise_density: float = 2.0e-3
+    gyro_random_walk: float = 1.9393e-5
+    acc_random_walk: float = 3.0e-3
+    integration_sigma: float = 1e-4
+
+    def __post_init__(self):
+        for name in ("gyro_noise_density", "acc_noise_density", "gyro_random_walk", "acc_random_walk",
+                     "integration_sigma"):
+            finite_scalar(f"imu_noise.{name}", getattr(self, name), positive=True)
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """Options of :func:`build_graph` (units: px, rad/s, m/s^2, m, rad).
+
+    cauchy_k: Cauchy scale in units of the pixel sigma (None = plain Gaussian).
+    estimate_gyro_bias / estimate_acc_bias: False holds that bias at the seed.
+    include: optional boolean mask over the window's observations.
+    """
+
+    imu: ImuNoiseModel = field(default_factory=ImuNoiseModel)
+    pixel_sigma: float = 1.0
+    cauchy_k: float | None = 2.0
+    estimate_gyro_bias: bool = True
+    estimate_acc_bias: bool = True
+    gyro_bias_sigma: float = 0.02
+    acc_bias_sigma: float = 0.2
+    hold_sigma: float = 1e-6
+    gauge_position_sigma: float = 1e-4
+    gauge_yaw_sigma: float = 1e-4
+    tilt_sigma: float = 1.0
+    min_track_length: int = 2
+    default_focal: float = 460.0
+    include: np.ndarray | None = None
+
+    def __post_init__(self):
+        for name in ("pixel_sigma", "gyro_bias_sigma", "acc_bias_sigma", "hold_sigma", "gauge_position_sigma",
+                     "gauge_yaw_sigma", "tilt_sigma", "default_focal"):
+            finite_scalar(f"graph.{name}", getattr(self, name), positive=True)
+        finite_scalar("graph.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
+        if isinstance(self.min_track_length, bool) or not isinstance(self.min_track_length, int) \
+                or self.min_track_length < 2:
+            raise InputError("graph.min_track_length", "an integer >= 2", repr(self.min_track_length))
+        if not isinstance(self.imu, ImuNoiseModel):
+            raise InputError("graph.imu", "an ImuNoiseModel", type(self.imu).__name__)
+
+
+@dataclass(eq=False)
+class WindowGraph:
+    """The graph, its initial values and the bookkeeping to read states back.
+
+    R_w_rcs (3, 3): rotation RCS -> W.  keyframe_times (K,) s.  point_ids (M,)
+    landmarks in the graph.  obs_mask (N,) observations turned into factors.
+    obs_keyframe (N,) keyframe index of each observation.
+    """
+
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    R_w_rcs: np.ndarray
+    gravity: float
+    keyframe_times: np.ndarray
+    point_ids: np.ndarray
+    obs_mask: np.ndarray
+    obs_keyframe: np.ndarray
+    params: gtsam.PreintegrationCombinedParams
+    n_projection_factors: int
+    n_imu_factors: int
+
+
+def gravity_aligned_rotation(g0: np.ndarray) -> np.ndarray:
+    """R_w_rcs (3, 3) with R g0 = [0, 0, -|g0|] and the RCS yaw (W x = RCS x projected)."""
+    g = np.asarray(g0, dtype=float)
+    up = -g / np.linalg.norm(g)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = ref - up * (ref @ up)
+    x /= np.linalg.norm(x)
+    y = np.cross(up, x)
+    return np.stack([x, y, up])  # rows: W axes in RCS coordinates
+
+
+def make_preintegration_params(noise: ImuNoiseModel, gravity: float) -> gtsam.PreintegrationCombinedParams:
+    p = gtsam.PreintegrationCombinedParams.MakeSharedU(gravity)
+    I3 = np.eye(3)
+    p.setGyroscopeCovariance(noise.gyro_noise_density ** 2 * I3)
+    p.setAccelerometerCovariance(noise.acc_noise_density ** 2 * I3)
+    p.setIntegrationCovariance(noise.integration_sigma ** 2 * I3)
+    p.setBiasOmegaCovariance(noise.gyro_random_walk ** 2 * I3)
+    p.setBiasAccCovariance(noise.acc_random_walk ** 2 * I3)
+    return p
+
+
+def preintegrate(imu, t_a: float, t_b: float, params, bias: gtsam.imuBias.ConstantBias,
+                 pim: gtsam.PreintegratedCombinedMeasurements | None = None):
+    """Preintegrate [t_a, t_b] with second-order-consistent samples (module doc)."""
+    if pim is None:
+        pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
+    kin = ImuKinematics(imu, t_a, t_b)
+    tg, w, f = kin.arrays()[:3]
+    if tg.shape[0] < 2:
+        return pim
+    h = np.diff(tg)
+    w_mid = 0.5 * (w[:-1] + w[1:])
+    dR = so3_exp((w_mid - bias.gyroscope()) * h[:, None])
+    f_eff = 0.5 * (f[:-1] + np.einsum("nij,nj->ni", dR, f[1:]))
+    for k in range(h.shape[0]):
+        pim.integrateMeasurement(f_eff[k], w_mid[k], float(h[k]))
+    return pim
+
+
+def _seed_states(window: Window, seed: ClosedFormResult, times: np.ndarray):
+    """R (n,3,3), p (n,3), v (n,3) of the IMU in the RCS at absolute times from the closed form."""
+    t_end = max(float(times.max()), window.t_end)
+    kin = ImuKinematics(window.imu, window.t0, t_end, gyro_bias=seed.gyro_bias)
+    terms = kin.at(times)
+    dt = terms.dt
+    ba = seed.acc_bias
+    p = dt[:, None] * seed.v0 + 0.5 * (dt * dt)[:, None] * seed.g0 + terms.S - terms.B @ ba
+    Vy, VR = kin.velocity_terms(times)
+    v = seed.v0 + dt[:, None] * seed.g0 + Vy - VR @ ba
+    return terms.R, p, v, kin
+
+
+def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = GraphConfig()) -> WindowGraph:
+    """Factor graph and initial values for ``window`` seeded by ``seed`` (see module doc)."""
+    if not isinstance(window, Window):
+        raise InputError("window", "a Window", type(window).__name__)
+    if not isinstance(seed, ClosedFormResult):
+        raise InputError("seed", "a ClosedFormResult", type(seed).__name__)
+    if not isinstance(config, GraphConfig):
+        raise InputError("config", "a GraphConfig", type(config).__name__)
+    for name in ("v0", "g0", "acc_bias", "gyro_bias"):
+        if not np.all(np.isfinite(getattr(seed, name))):
+            raise InputError(f"seed.{name}", "finite values (a solved closed form)", f"{getattr(seed, name)}")
+    if abs(seed.t0 - window.t0) > 1e-9:
+        raise InputError("seed.t0", f"the window's t0 {window.t0!r}", repr(seed.t0))
+    obs = window.obs
+    N = len(obs)
+    gamma = float(np.linalg.norm(seed.g0))
+    R_w_rcs = gravity_aligned_rotation(seed.g0)
+    # keyframes: distinct frame start times (never before t0)
+    kf_times = np.unique(np.maximum(obs.frame_t, window.t0))
+    obs_kf = np.searchsorted(kf_times, np.maximum(obs.frame_t, window.t0))
+    R_all, p_all, v_all, kin = _seed_states(window, seed, np.concatenate([kf_times, obs.t]))
+    K = kf_times.shape[0]
+    R_kf, p_kf, v_kf = R_all[:K], p_all[:K], v_all[:K]
+    R_ob, p_ob = R_all[K:], p_all[K:]
+    # observation mask: include, finite seed point, positive depth, track length
+    mask = np.ones(N, dtype=bool)
+    if config.include is not None:
+        inc = np.asarray(config.include)
+        if inc.shape != (N,) or inc.dtype != bool:
+            raise InputError("graph.include", f"a boolean mask of shape ({N},)", f"{inc.dtype} {inc.shape}")
+        mask &= inc
+    if seed.inliers is not None and seed.inliers.shape == (N,):
+        mask &= seed.inliers
+    pidx = np.searchsorted(seed.point_ids, obs.point_id)
+    pidx = np.clip(pidx, 0, max(seed.point_ids.shape[0] - 1, 0))
+    known = seed.point_ids.shape[0] > 0
+    known_ok = (seed.point_ids[pidx] == obs.point_id) if known else np.zeros(N, dtype=bool)
+    mask &= known_ok
+    pts_finite = np.all(np.isfinite(seed.points), axis=1) if known else np.zeros(0, dtype=bool)
+    mask &= pts_finite[pidx] if known else False
+    mask &= np.isfinite(seed.depths) & (seed.depths > 0)
+    # a landmark with a non-positive seed depth anywhere is dropped entirely
+    bad_pts = np.unique(obs.point_id[~(np.isfinite(seed.depths) & (seed.depths > 0)) & known_ok])
+    mask &= ~np.isin(obs.point_id, bad_pts)
+    ids, inv, counts = np.unique(np.where(mask, obs.point_id, np.iinfo(np.int64).min), return_inverse=True,
+                                 return_counts=True)
+    mask &= counts[inv] >= config.min_track_length
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    # states
+    R_wb = R_w_rcs @ R_kf
+    p_w = p_kf @ R_w_rcs.T
+    v_w = v_kf @ R_w_rcs.T
+    bias0 = gtsam.imuBias.ConstantBias(np.asarray(seed.acc_bias, float), np.asarray(seed.gyro_bias, float))
+    for i in range(K):
+        values.insert(X(i), gtsam.Pose3(gtsam.Rot3(R_wb[i]), p_w[i]))
+        values.insert(V(i), v_w[i])
+        values.insert(B(i), bias0)
+    # IMU factors
+    params = make_preintegration_params(config.imu, gamma)
+    for i in range(K - 1):
+        pim = preintegrate(window.imu, float(kf_times[i]), float(kf_times[i + 1]), params, bias0)
+        graph.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pim))
+    # gauge prior on X0: tight position and yaw, loose tilt, expressed in the body tangent
+    Rw0 = R_wb[0]
+    info_w = np.diag([1.0 / config.tilt_sigma ** 2, 1.0 / config.tilt_sigma ** 2, 1.0 / config.gauge_yaw_sigma ** 2])
+    info = np.zeros((6, 6))
+    info[:3, :3] = Rw0.T @ info_w @ Rw0
+    info[3:, 3:] = np.eye(3) / config.gauge_position_sigma ** 2
+    graph.add(gtsam.PriorFactorPose3(X(0), values.atPose3(X(0)), gtsam.noiseModel.Gaussian.Information(info)))
+    # bias prior (gtsam ConstantBias vector order: acc, gyro)
+    s_acc = config.acc_bias_sigma if config.estimate_acc_bias else config.hold_sigma
+    s_gyr = config.gyro_bias_sigma if config.estimate_gyro_bias else config.hold_sigma
+    graph.add(gtsam.PriorFactorConstantBias(B(0), bias0, gtsam.noiseModel.Diagonal.Sigmas(
+        np.array([s_acc] * 3 + [s_gyr] * 3))))
+    # landmarks and projection factors
+    kept_ids = np.unique(obs.point_id[mask])
+    pts_w = seed.points @ R_w_rcs.T
+    for pid in kept_ids:
+        j = int(np.searchsorted(seed.point_ids, pid))
+        values.insert(L(int(pid)), pts_w[j])
+    cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
+    noises = []
+    for cam in window.rig.cameras:
+        fx = float(cam.K[0, 0]) if cam.K is not None else config.default_focal
+        base = gtsam.noiseModel.Isotropic.Sigma(2, config.pixel_sigma / fx)
+        noises.append(base if config.cauchy_k is None else
+                      gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(config.cauchy_k), base))
+    T_ic = [gtsam.Pose3(c.T_imu_cam) for c in window.rig.cameras]
+    sel = np.flatnonzero(mask)
+    sensor_cache: dict = {}
+    for n in sel:
+        i = int(obs_kf[n])
+        c = int(obs.cam[n])
+        d = float(obs.t[n] - kf_times[i])
+        if d == 0.0:
+            bps = T_ic[c]
+        else:
+            key = (float(obs.t[n]), c, i)
+            bps = sensor_cache.get(key)
+            if bps is None:
+                R_rel = R_kf[i].T @ R_ob[n]
+                p_rel = R_kf[i].T @ (p_ob[n] - p_kf[i])
+                bps = gtsam.Pose3(gtsam.Rot3(R_rel), p_rel).compose(T_ic[c])
+                sensor_cache[key] = bps
+        graph.add(gtsam.GenericProjectionFactorCal3_S2(obs.xy[n], noises[c], X(i), L(int(obs.point_id[n])), cal,
+                                                       False, False, bps))
+    return WindowGraph(graph=graph, values=values, R_w_rcs=R_w_rcs, gravity=gamma, keyframe_times=kf_times,
+                       point_ids=kept_ids, obs_mask=mask, obs_keyframe=obs_kf, params=params,
+                       n_projection_factors=int(sel.shape[0]), n_imu_factors=K - 1)

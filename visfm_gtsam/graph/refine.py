@@ -1,0 +1,222 @@
+"""Levenberg-Marquardt refinement of a closed-form seed, one recorded iteration at a time.
+
+1. :func:`build_graph` turns the window and the seed into a factor graph.
+2. ``gtsam.LevenbergMarquardtOptimizer`` is stepped with ``iterate()``; after
+   every step the state is read back (a copy of the values: the optimiser's
+   ``values()`` is a view) and stored as an :class:`IterationRecord`
+   (iteration 0 is the seed).  Convergence is ``gtsam.checkConvergence`` with
+   the configured tolerances (the paper lets LM terminate at 1e-9).
+3. The refined state is reported in the closed form's conventions: the RCS is
+   the *refined* IMU frame at t0, so v0 = R_wb0^T V(0), g0 = R_wb0^T g_W, points
+   R_wb0^T (L_j - p_wb0).
+4. ``gtsam.Marginals`` gives the covariances of the first and last keyframe's
+   pose, velocity and bias (also used by the drop-in export).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, L, V, X
+
+from .._checks import finite_scalar
+from ..errors import InputError
+from ..metrics import gravity_error_deg, point_errors, velocity_error
+from ..types import ClosedFormResult, Status, Window
+from .build import GraphConfig, WindowGraph, build_graph
+
+__all__ = ["RefineConfig", "IterationRecord", "RefineResult", "refine", "read_state"]
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    """LM settings.  Tolerances as in the paper (1e-9); lambda_initial is gtsam's default."""
+
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    max_iterations: int = 30
+    relative_tol: float = 1e-9
+    absolute_tol: float = 1e-9
+    lambda_initial: float = 1e-5
+    compute_marginals: bool = True
+
+    def __post_init__(self):
+        if not isinstance(self.graph, GraphConfig):
+            raise InputError("refine.graph", "a GraphConfig", type(self.graph).__name__)
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) \
+                or self.max_iterations < 0:
+            raise InputError("refine.max_iterations", "a non-negative integer", repr(self.max_iterations))
+        for name in ("relative_tol", "absolute_tol", "lambda_initial"):
+            finite_scalar(f"refine.{name}", getattr(self, name), positive=True)
+
+
+@dataclass(frozen=True, eq=False)
+class IterationRecord:
+    """State after one LM iteration (0 = the seed), in the closed form's conventions.
+
+    error: total graph error; lambda_: LM damping after the step; elapsed: s
+    since the optimiser started.  v_err (fraction), g_err_deg, p_err (mean
+    relative point error) are filled when a ground truth is given.
+    """
+
+    iteration: int
+    error: float
+    lambda_: float
+    elapsed: float
+    v0: np.ndarray
+    g0: np.ndarray
+    acc_bias: np.ndarray
+    gyro_bias: np.ndarray
+    points: np.ndarray | None = None
+    v_err: float | None = None
+    g_err_deg: float | None = None
+    p_err: float | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class RefineResult:
+    """Refined initial state (RCS = refined IMU frame at t0) plus the graph for hand-off.
+
+    cov_pose0 (6x6, rotation then translation, body tangent), cov_velocity0
+    (3x3, world), cov_bias0 (6x6, acc then gyro); the same for the last keyframe
+    (``*_last``).  NaN matrices when marginals were not computed or failed.
+    """
+
+    v0: np.ndarray
+    g0: np.ndarray
+    acc_bias: np.ndarray
+    gyro_bias: np.ndarray
+    point_ids: np.ndarray
+    points: np.ndarray
+    trace: list
+    iterations: int
+    converged: bool
+    ok: bool
+    status: Status
+    reason: str
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    window_graph: WindowGraph
+    seed: ClosedFormResult
+    t0: float
+    cov_pose0: np.ndarray
+    cov_velocity0: np.ndarray
+    cov_bias0: np.ndarray
+    cov_pose_last: np.ndarray
+    cov_velocity_last: np.ndarray
+    cov_bias_last: np.ndarray
+    elapsed: float
+
+    @property
+    def keyframe_times(self) -> np.ndarray:
+        return self.window_graph.keyframe_times
+
+    @property
+    def n_keyframes(self) -> int:
+        return int(self.window_graph.keyframe_times.shape[0])
+
+
+def read_state(values: gtsam.Values, wg: WindowGraph, with_points: bool = True):
+    """(v0, g0, acc_bias, gyro_bias, points) in the refined RCS from graph values."""
+    pose0 = values.atPose3(X(0))
+    R = pose0.rotation().matrix()
+    p = pose0.translation()
+    v0 = R.T @ values.atVector(V(0))
+    g0 = R.T @ np.array([0.0, 0.0, -wg.gravity])
+    bias = values.atConstantBias(B(0))
+    pts = None
+    if with_points:
+        if wg.point_ids.shape[0]:
+            P = np.array([values.atPoint3(L(int(j))) for j in wg.point_ids])
+            pts = (P - p) @ R
+        else:
+            pts = np.zeros((0, 3))
+    return v0, g0, np.asarray(bias.accelerometer()), np.asarray(bias.gyroscope()), pts
+
+
+def _record(it, error, lam, elapsed, values, wg, truth):
+    v0, g0, ba, bg, pts = read_state(values, wg)
+    ve = ge = pe = None
+    if truth is not None:
+        ve = velocity_error(v0, truth.v0)
+        ge = gravity_error_deg(g0, truth.g0)
+        e = point_errors(wg.point_ids, pts, truth.point_ids, truth.points)
+        pe = float(np.mean(e)) if e.size else None
+    return IterationRecord(it, float(error), float(lam), float(elapsed), v0, g0, ba, bg, pts, ve, ge, pe)
+
+
+def _marginals(graph, values, K):
+    nan6, nan3 = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
+    try:
+        m = gtsam.Marginals(graph, values)
+        out = []
+        for i in (0, K - 1):
+            out += [m.marginalCovariance(X(i)), m.marginalCovariance(V(i)), m.marginalCovariance(B(i))]
+        return out, ""
+    except RuntimeError as exc:
+        return [nan6, nan3, nan6] * 2, f"marginals failed: {str(exc).splitlines()[0]}"
+
+
+def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = RefineConfig(), truth=None) -> RefineResult:
+    """Refine a closed-form seed with Levenberg-Marquardt on the window's factor graph.
+
+    truth: optional ground truth with ``v0, g0`` (RCS), ``point_ids, points``
+    (e.g. ``visfm_gtsam.sim.WindowTruth``) to record per-iteration errors.
+    Expected failures (gtsam finds the system indeterminate, no convergence)
+    come back with ``ok=False`` and a status/reason.
+    """
+    if not isinstance(config, RefineConfig):
+        raise InputError("config", "a RefineConfig", type(config).__name__)
+    t_start = time.perf_counter()
+    wg = build_graph(window, seed, config.graph)
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(config.max_iterations)
+    params.setRelativeErrorTol(config.relative_tol)
+    params.setAbsoluteErrorTol(config.absolute_tol)
+    params.setlambdaInitial(config.lambda_initial)
+    params.setVerbosityLM("SILENT")
+    status, reason = Status.OK, ""
+    converged = False
+    values = wg.values
+    trace = []
+    try:
+        opt = gtsam.LevenbergMarquardtOptimizer(wg.graph, wg.values, params)
+        t_opt = time.perf_counter()
+        trace.append(_record(0, opt.error(), opt.lambda_(), 0.0, wg.values, wg, truth))
+        for it in range(1, config.max_iterations + 1):
+            e_before = opt.error()
+            opt.iterate()
+            e_after = opt.error()
+            values = gtsam.Values(opt.values())
+            trace.append(_record(it, e_after, opt.lambda_(), time.perf_counter() - t_opt, values, wg, truth))
+            if gtsam.checkConvergence(params, e_before, e_after):
+                converged = True
+                break
+        if not converged and config.max_iterations > 0:
+            status, reason = Status.NOT_CONVERGED, f"no convergence in {config.max_iterations} iterations"
+        elif config.max_iterations == 0:
+            converged = True
+    except RuntimeError as exc:
+        status = Status.NUMERICAL_FAILURE
+        reason = f"gtsam: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+        if not trace:
+            trace.append(_record(0, float("nan"), float("nan"), 0.0, wg.values, wg, truth))
+    final = trace[-1]
+    if not (np.all(np.isfinite(final.v0)) and np.isfinite(final.error)):
+        status, reason = Status.NUMERICAL_FAILURE, reason or "non-finite refined state"
+    K = int(wg.keyframe_times.shape[0])
+    if config.compute_marginals and status is Status.OK:
+        covs, why = _marginals(wg.graph, values, K)
+        if why:
+            status, reason = Status.NUMERICAL_FAILURE, why
+    else:
+        covs = [np.full((6, 6), np.nan), np.full((3, 3), np.nan), np.full((6, 6), np.nan)] * 2
+    return RefineResult(
+        v0=final.v0, g0=final.g0, acc_bias=final.acc_bias, gyro_bias=final.gyro_bias, point_ids=wg.point_ids,
+        points=final.points, trace=trace, iterations=len(trace) - 1, converged=converged,
+        ok=status is Status.OK, status=status, reason=reason, graph=wg.graph, values=values, window_graph=wg,
+        seed=seed, t0=float(window.t0), cov_pose0=covs[0], cov_velocity0=covs[1], cov_bias0=covs[2],
+        cov_pose_last=covs[3], cov_velocity_last=covs[4], cov_bias_last=covs[5],
+        elapsed=time.perf_counter() - t_start)
