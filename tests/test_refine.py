@@ -148,3 +148,32 @@ def test_bad_refine_inputs():
         GraphConfig(pixel_sigma=0)
     with pytest.raises(InputError, match="graph.include"):
         build_graph(sw.window, seed, GraphConfig(include=np.ones(3, bool)))
+
+
+def test_export_for_smoother_continues_in_isam2():
+    from visfm_gtsam.graph import export_for_smoother
+    from visfm_gtsam.graph.build import preintegrate
+    seq = make_sequence(seed=95, duration=4.0)
+    sw = seq.window(30, 5, 3, rng=np.random.default_rng(1), sigma_px=0.3)
+    rr = refine(sw.window, solve_p2o(sw.window), RefineConfig(graph=GraphConfig(pixel_sigma=0.3)))
+    h = export_for_smoother(rr)
+    assert h.index == 4 and h.priors.size() == 3
+    # start an iSAM2 from the newest keyframe priors, add one IMU factor, predict the next state
+    isam = gtsam.ISAM2()
+    isam.update(h.priors, h.initial)
+    t1 = h.time + 0.1
+    pim = preintegrate(seq.imu, h.time, t1, h.params, h.bias)
+    pred = pim.predict(h.navstate, h.bias)
+    g = gtsam.NonlinearFactorGraph()
+    g.add(gtsam.CombinedImuFactor(X(4), V(4), X(5), V(5), B(4), B(5), pim))
+    v = gtsam.Values()
+    v.insert(X(5), pred.pose())
+    v.insert(V(5), pred.velocity())
+    v.insert(B(5), h.bias)
+    isam.update(g, v)
+    est = isam.calculateEstimate()
+    # the predicted velocity agrees with the truth (RCS -> W rotation from the hand-off)
+    v_true = h.R_w_rcs @ sw.truth.velocities(sw.traj, [t1])[0]
+    assert np.linalg.norm(est.atVector(V(5)) - v_true) < 0.05
+    with pytest.raises(Exception):
+        export_for_smoother("not a result")

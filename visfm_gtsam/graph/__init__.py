@@ -1,7 +1,8 @@
 """GTSAM side: factor graph seeded from the closed form, LM refinement, hand-off (the only gtsam importer)."""
 
 from .build import GraphConfig, ImuNoiseModel, WindowGraph, build_graph, gravity_aligned_rotation
+from .export import HandOff, export_for_smoother
 from .refine import IterationRecord, RefineConfig, RefineResult, read_state, refine
 
 __all__ = ["GraphConfig", "ImuNoiseModel", "WindowGraph", "build_graph", "gravity_aligned_rotation",
-           "IterationRecord", "RefineConfig", "RefineResult", "read_state", "refine"]
+           "HandOff", "export_for_smoother", "IterationRecord", "RefineConfig", "RefineResult", "read_state", "refine"]
