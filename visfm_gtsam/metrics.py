@@ -12,7 +12,7 @@ import numpy as np
 
 from .lie import angle_between
 
-__all__ = ["velocity_error", "gravity_error_deg", "point_errors", "bias_error"]
+__all__ = ["velocity_error", "gravity_error_deg", "point_errors", "bias_error", "align_yaw_translation", "ate_rmse"]
 
 
 def velocity_error(v, v_true) -> float:
@@ -38,3 +38,38 @@ def point_errors(point_ids, points, true_ids, true_points) -> np.ndarray:
 def bias_error(b, b_true) -> float:
     """Euclidean bias error, same unit as the bias."""
     return float(np.linalg.norm(np.asarray(b, float) - np.asarray(b_true, float)))
+
+
+def _yaw_matrix(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def align_yaw_translation(p_est, p_true, R_est0=None, R_true0=None):
+    """Rotation about z and translation mapping the true trajectory onto the estimate.
+
+    With R_est0/R_true0 (3, 3): anchored at the first pose (yaw of the first
+    orientations, first positions) -- the VIO gauge, for drift.  Without: least
+    squares over all positions (4-DoF Umeyama), for ATE.  Returns (R (3,3), t (3,)):
+    aligned truth = p_true @ R.T + t.
+    """
+    p_est = np.asarray(p_est, float)
+    p_true = np.asarray(p_true, float)
+    if R_est0 is not None and R_true0 is not None:
+        M = np.asarray(R_est0) @ np.asarray(R_true0).T
+        R = _yaw_matrix(float(np.arctan2(M[1, 0], M[0, 0])))
+        return R, p_est[0] - R @ p_true[0]
+    me, mt = p_est.mean(axis=0), p_true.mean(axis=0)
+    a, b = p_true - mt, p_est - me
+    # maximise sum b . Rz a over the yaw angle
+    s = np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+    c = np.sum(a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1])
+    R = _yaw_matrix(float(np.arctan2(s, c)))
+    return R, me - R @ mt
+
+
+def ate_rmse(p_est, p_true) -> float:
+    """Absolute trajectory error (RMSE, m) after the 4-DoF (yaw + translation) alignment."""
+    R, t = align_yaw_translation(p_est, p_true)
+    d = np.asarray(p_est) - (np.asarray(p_true) @ R.T + t)
+    return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))

@@ -1,0 +1,546 @@
+"""Incremental visual-inertial odometry with iSAM2, continued from an initialisation.
+
+:class:`VioSmoother` keeps a ``gtsam.ISAM2`` over keyframe states X(k), V(k),
+B(k) (same keys and world frame as :mod:`.build`) and landmarks L(j):
+
+1. Start: from a :class:`RefineResult` -- either the whole refined window graph
+   and values (``seed="graph"``), or priors on its newest keyframe from the
+   refined marginals (``seed="priors"``) -- or from an explicit state
+   (:meth:`VioSmoother.from_state`, e.g. a static initialisation).
+2. IMU samples arrive with :meth:`add_imu`; frames with :meth:`add_frame`.
+   Every frame is answered: a keyframe with the smoother's estimate, any other
+   frame with the IMU prediction from the last keyframe.
+3. Keyframe selection: at least ``kf_min_dt`` after the last keyframe, and
+   either ``kf_max_dt`` elapsed, the median rotation-compensated parallax of
+   the features shared with the last keyframe above ``kf_parallax_deg``, or
+   fewer than ``kf_track_ratio`` of them still tracked.
+4. A keyframe adds a ``CombinedImuFactor`` from the last keyframe (the same
+   second-order-consistent preintegration as :mod:`.build`), optional
+   zero-velocity constraints while static, and projection factors with a Cauchy
+   loss for landmarks already in the graph.
+5. Landmark management -- how indeterminate systems are avoided: a new track is
+   held back (not in the graph) until it has ``lm_min_obs`` observations over at
+   least two distinct viewpoints, its midpoint triangulation from the current
+   keyframe estimates has a ray parallax >= ``lm_min_parallax_deg``, a positive
+   depth in ``[lm_min_depth, lm_max_depth]`` in every view and a reprojection
+   error below ``lm_max_reproj_px``; only then are the landmark and all its
+   held-back observations added.  Observations of graph landmarks whose predicted
+   reprojection error exceeds ``outlier_px`` are not added.  Tracks that leave
+   view simply stop receiving factors; held-back tracks not seen for
+   ``kf_max_dt`` x 4 are dropped.  If gtsam still reports an indeterminate
+   system, the smoother is rebuilt from priors on the last good state (counted
+   in ``stats['resets']``) -- the ISAM2 object is never updated after such an
+   exception.
+6. Rolling shutter: as in :mod:`.build`, each observation's ``body_P_sensor``
+   includes the body motion from the frame start to its row time.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, L, V, X
+
+from .._checks import finite_scalar, float_array, int_array
+from ..errors import InputError
+from ..kinematics import ImuKinematics
+from ..types import ImuData, Rig
+from .build import ImuNoiseModel, make_preintegration_params, preintegrate
+from .refine import RefineResult
+
+__all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother"]
+
+
+@dataclass(frozen=True)
+class SmootherConfig:
+    """Options of :class:`VioSmoother` (units: s, px, deg, m)."""
+
+    imu: ImuNoiseModel = field(default_factory=ImuNoiseModel)
+    pixel_sigma: float = 1.0
+    cauchy_k: float | None = 2.0
+    seed: str = "graph"
+    prior_inflate: float = 1.0
+    kf_min_dt: float = 0.1
+    kf_max_dt: float = 0.5
+    kf_parallax_deg: float = 1.5
+    kf_track_ratio: float = 0.6
+    lm_min_obs: int = 3
+    lm_min_parallax_deg: float = 1.0
+    lm_max_reproj_px: float = 3.0
+    lm_min_depth: float = 0.2
+    lm_max_depth: float = 60.0
+    outlier_px: float = 15.0
+    relinearize_threshold: float = 0.1
+    relinearize_skip: int = 1
+    extra_updates: int = 1
+    zero_velocity_sigma: float = 0.01
+    default_focal: float = 460.0
+
+    def __post_init__(self):
+        if self.seed not in ("graph", "priors"):
+            raise InputError("smoother.seed", "'graph' or 'priors'", repr(self.seed))
+        for name in ("pixel_sigma", "prior_inflate", "kf_min_dt", "kf_max_dt", "kf_parallax_deg", "lm_min_parallax_deg",
+                     "lm_max_reproj_px", "lm_min_depth", "lm_max_depth", "outlier_px", "relinearize_threshold",
+                     "zero_velocity_sigma", "default_focal"):
+            finite_scalar(f"smoother.{name}", getattr(self, name), positive=True)
+        finite_scalar("smoother.kf_track_ratio", self.kf_track_ratio, nonneg=True)
+        finite_scalar("smoother.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
+        for name in ("lm_min_obs", "relinearize_skip", "extra_updates"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "lm_min_obs" else 0):
+                raise InputError(f"smoother.{name}", "a non-negative integer (lm_min_obs >= 2)", repr(v))
+        if self.kf_max_dt < self.kf_min_dt:
+            raise InputError("smoother.kf_max_dt", f">= kf_min_dt = {self.kf_min_dt}", repr(self.kf_max_dt))
+
+
+@dataclass(frozen=True, eq=False)
+class FrameEstimate:
+    """State at a frame time t: R_wb (3, 3), p_w (3,), v_w (3,) in the world, biases
+    (gtsam sign), whether the frame became a keyframe, wall time of the update (s)."""
+
+    t: float
+    R_wb: np.ndarray
+    p_w: np.ndarray
+    v_w: np.ndarray
+    acc_bias: np.ndarray
+    gyro_bias: np.ndarray
+    keyframe: bool
+    update_time: float
+    n_landmarks: int
+    n_observations: int
+
+
+@dataclass
+class _Track:
+    obs: list = field(default_factory=list)  # (kf, cam, xy (2,), t_obs)
+    in_graph: bool = False
+    last_kf: int = -1
+
+
+class VioSmoother:
+    """Keyframe-based VIO on iSAM2 (see module doc)."""
+
+    def __init__(self, rig: Rig, config: SmootherConfig = SmootherConfig(), gravity: float = 9.81):
+        if not isinstance(rig, Rig):
+            raise InputError("rig", "a Rig", type(rig).__name__)
+        if not isinstance(config, SmootherConfig):
+            raise InputError("config", "a SmootherConfig", type(config).__name__)
+        self.rig = rig
+        self.config = config
+        self.gravity = finite_scalar("gravity", gravity, positive=True)
+        self.params = make_preintegration_params(config.imu, self.gravity)
+        self._T_ic = [gtsam.Pose3(c.T_imu_cam) for c in rig.cameras]
+        self._R_ic = rig.R_imu_cam
+        self._p_ic = rig.p_imu_cam
+        self._focal = [float(c.K[0, 0]) if c.K is not None else config.default_focal for c in rig.cameras]
+        self._noise = []
+        for f in self._focal:
+            base = gtsam.noiseModel.Isotropic.Sigma(2, config.pixel_sigma / f)
+            self._noise.append(base if config.cauchy_k is None else gtsam.noiseModel.Robust.Create(
+                gtsam.noiseModel.mEstimator.Cauchy.Create(config.cauchy_k), base))
+        self._cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
+        self._imu_t: list = []
+        self._imu_w: list = []
+        self._imu_a: list = []
+        self._tracks: dict[int, _Track] = {}
+        self._kf_times: list = []
+        self._kf_obs: dict = {}
+        self.stats = {"frames": 0, "keyframes": 0, "landmarks_added": 0, "observations_rejected": 0,
+                      "resets": 0, "updates": 0}
+        self._isam = None
+
+    # ------------------------------------------------------------------ starting
+
+    def _new_isam(self):
+        p = gtsam.ISAM2Params()
+        p.setRelinearizeThreshold(self.config.relinearize_threshold)
+        p.relinearizeSkip = self.config.relinearize_skip
+        return gtsam.ISAM2(p)
+
+    @classmethod
+    def from_state(cls, rig: Rig, t: float, R_wb, p_w, v_w, acc_bias, gyro_bias, *,
+                   sigmas=(0.02, 0.02, 0.02, 0.02, 0.02, 0.02, 0.1, 0.2, 0.02),
+                   config: SmootherConfig = SmootherConfig(), gravity: float = 9.81,
+                   imu: ImuData | None = None) -> "VioSmoother":
+        """Start from an explicit state with Gaussian priors.
+
+        sigmas: (tilt, tilt, yaw [rad], position x3 [m], velocity [m/s],
+        acc bias [m/s^2], gyro bias [rad/s]).
+        """
+        sm = cls(rig, config, gravity)
+        R = float_array("R_wb", R_wb, (3, 3))
+        pose = gtsam.Pose3(gtsam.Rot3(R), float_array("p_w", p_w, (3,)))
+        vel = float_array("v_w", v_w, (3,))
+        bias = gtsam.imuBias.ConstantBias(float_array("acc_bias", acc_bias, (3,)),
+                                          float_array("gyro_bias", gyro_bias, (3,)))
+        s = [finite_scalar("sigmas", x, positive=True) for x in sigmas]
+        info_w = np.diag([1 / s[0] ** 2, 1 / s[1] ** 2, 1 / s[2] ** 2])
+        info = np.zeros((6, 6))
+        info[:3, :3] = R.T @ info_w @ R
+        info[3:, 3:] = np.diag([1 / s[3] ** 2, 1 / s[4] ** 2, 1 / s[5] ** 2])
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Gaussian.Information(info)))
+        g.add(gtsam.PriorFactorVector(V(0), vel, gtsam.noiseModel.Isotropic.Sigma(3, s[6])))
+        g.add(gtsam.PriorFactorConstantBias(B(0), bias, gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([s[7]] * 3 + [s[8]] * 3))))
+        v = gtsam.Values()
+        v.insert(X(0), pose)
+        v.insert(V(0), vel)
+        v.insert(B(0), bias)
+        sm._start(g, v, [float(t)], {})
+        if imu is not None:
+            sm.add_imu(imu.t, imu.gyro, imu.acc)
+        return sm
+
+    @classmethod
+    def from_refine(cls, result: RefineResult, window, config: SmootherConfig = SmootherConfig()) -> "VioSmoother":
+        """Continue after a refined initialisation window (seed mode from ``config.seed``).
+
+        The IMU of ``window`` is loaded; frames after the window's last
+        keyframe can be added at once.
+        """
+        if not isinstance(result, RefineResult):
+            raise InputError("result", "a RefineResult", type(result).__name__)
+        if not result.ok:
+            raise InputError("result", "a successful refinement (ok=True)", f"{result.status}: {result.reason}")
+        sm = cls(window.rig, config, result.window_graph.gravity)
+        wg = result.window_graph
+        K = result.n_keyframes
+        kf_times = [float(t) for t in wg.keyframe_times]
+        tracks: dict[int, _Track] = {}
+        if config.seed == "graph":
+            graph = gtsam.NonlinearFactorGraph(result.graph)
+            values = gtsam.Values(result.values)
+            obs = window.obs
+            for n in np.flatnonzero(wg.obs_mask):
+                pid = int(obs.point_id[n])
+                tr = tracks.setdefault(pid, _Track(in_graph=True))
+                k = int(wg.obs_keyframe[n])
+                tr.obs.append((k, int(obs.cam[n]), obs.xy[n].copy(), float(obs.t[n]), None))
+                tr.last_kf = max(tr.last_kf, k)
+            start_times = kf_times
+        else:
+            from .export import export_for_smoother
+            h = export_for_smoother(result, inflate=config.prior_inflate)
+            # the newest keyframe becomes keyframe 0 of the smoother, with priors from the marginals
+            pose, vel, bias = h.navstate.pose(), h.navstate.velocity(), h.bias
+            graph = gtsam.NonlinearFactorGraph()
+            graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Gaussian.Covariance(
+                _psd(config.prior_inflate * result.cov_pose_last))))
+            graph.add(gtsam.PriorFactorVector(V(0), vel, gtsam.noiseModel.Gaussian.Covariance(
+                _psd(config.prior_inflate * result.cov_velocity_last))))
+            graph.add(gtsam.PriorFactorConstantBias(B(0), bias, gtsam.noiseModel.Gaussian.Covariance(
+                _psd(config.prior_inflate * result.cov_bias_last))))
+            values = gtsam.Values()
+            values.insert(X(0), pose)
+            values.insert(V(0), vel)
+            values.insert(B(0), bias)
+            start_times = [kf_times[-1]]
+        sm._start(graph, values, start_times, tracks)
+        sm.add_imu(window.imu.t, window.imu.gyro, window.imu.acc)
+        return sm
+
+    def _start(self, graph, values, kf_times, tracks):
+        self._isam = self._new_isam()
+        self._isam.update(graph, values)
+        self._kf_times = list(kf_times)
+        self._tracks = tracks
+        self._k = len(kf_times) - 1
+        self._read_latest()
+        self._last_kf_obs = {}
+        for pid, tr in tracks.items():
+            for o in tr.obs:
+                if o[0] == self._k and o[1] == 0:
+                    self._last_kf_obs[pid] = o[2]
+
+    # ------------------------------------------------------------------ inputs
+
+    def add_imu(self, t, gyro, acc) -> None:
+        """Append IMU samples (times strictly after the last one are kept)."""
+        t = np.atleast_1d(float_array("imu.t", np.atleast_1d(t), (None,)))
+        gyro = float_array("imu.gyro", np.atleast_2d(gyro), (t.shape[0], 3))
+        acc = float_array("imu.acc", np.atleast_2d(acc), (t.shape[0], 3))
+        last = self._imu_t[-1] if self._imu_t else -np.inf
+        keep = t > last
+        if np.any(np.diff(t[keep]) <= 0):
+            raise InputError("imu.t", "strictly increasing times", "non-increasing samples")
+        self._imu_t.extend(t[keep].tolist())
+        self._imu_w.extend(gyro[keep])
+        self._imu_a.extend(acc[keep])
+
+    def _imu(self, t_a: float, t_b: float) -> ImuData:
+        ts = np.asarray(self._imu_t)
+        if ts.size < 2 or ts[0] > t_a + 1e-9 or ts[-1] < t_b - 1e-9:
+            raise InputError("imu", f"samples covering [{t_a!r}, {t_b!r}] (call add_imu first)",
+                             f"[{ts[0] if ts.size else None}, {ts[-1] if ts.size else None}]")
+        i0 = max(int(np.searchsorted(ts, t_a, side="right")) - 1, 0)
+        i1 = min(int(np.searchsorted(ts, t_b, side="left")) + 1, ts.size)
+        i1 = max(i1, i0 + 2)
+        return ImuData(ts[i0:i1], np.asarray(self._imu_w[i0:i1]), np.asarray(self._imu_a[i0:i1]))
+
+    def _trim_imu(self):
+        ts = self._imu_t
+        if len(ts) > 4000:
+            i = int(np.searchsorted(np.asarray(ts), self._kf_times[-1], side="right")) - 2
+            if i > 0:
+                del self._imu_t[:i], self._imu_w[:i], self._imu_a[:i]
+
+    # ------------------------------------------------------------------ state
+
+    def _read_latest(self):
+        k = self._k
+        self._pose = self._isam.calculateEstimatePose3(X(k))
+        self._vel = np.asarray(self._isam.calculateEstimateVector(V(k)))
+        self._bias = self._isam.calculateEstimateConstantBias(B(k))
+        self._good = (k, self._pose, self._vel, self._bias)
+
+    def predict(self, t: float) -> gtsam.NavState:
+        """IMU prediction of the state at time t from the last keyframe."""
+        t_k = self._kf_times[-1]
+        ns = gtsam.NavState(self._pose, self._vel)
+        if t <= t_k:
+            return ns
+        pim = preintegrate(self._imu(t_k, t), t_k, t, self.params, self._bias)
+        return pim.predict(ns, self._bias)
+
+    def estimate(self) -> FrameEstimate:
+        """The latest keyframe's state."""
+        return self._frame_estimate(self._kf_times[-1], gtsam.NavState(self._pose, self._vel), True, 0.0, 0)
+
+    def covariance(self) -> dict:
+        """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6)."""
+        k = self._k
+        return {"pose": self._isam.marginalCovariance(X(k)), "velocity": self._isam.marginalCovariance(V(k)),
+                "bias": self._isam.marginalCovariance(B(k))}
+
+    def _frame_estimate(self, t, ns, kf, dt, n_obs):
+        pose = ns.pose()
+        return FrameEstimate(t=float(t), R_wb=pose.rotation().matrix(), p_w=np.asarray(pose.translation()),
+                             v_w=np.asarray(ns.velocity()), acc_bias=np.asarray(self._bias.accelerometer()),
+                             gyro_bias=np.asarray(self._bias.gyroscope()), keyframe=kf, update_time=dt,
+                             n_landmarks=sum(1 for tr in self._tracks.values() if tr.in_graph), n_observations=n_obs)
+
+    # ------------------------------------------------------------------ frames
+
+    def add_frame(self, t: float, cam, point_id, xy, t_obs=None, zero_velocity: bool = False) -> FrameEstimate:
+        """Process one frame (all cameras): start time t, observations cam (n,), point_id (n,),
+        xy (n, 2) normalized, optional per-observation times t_obs (rolling shutter).
+
+        zero_velocity: the platform is known to be at rest (adds V = 0 and no
+        motion since the last keyframe if this frame becomes one).
+        """
+        t0 = time.perf_counter()
+        t = finite_scalar("t", t)
+        sizes: dict = {}
+        cam = int_array("cam", cam, ("n",), sizes)
+        pid = int_array("point_id", point_id, ("n",), sizes)
+        xy = float_array("xy", xy, ("n", 2), sizes)
+        t_obs = np.full(cam.shape[0], t) if t_obs is None else float_array("t_obs", t_obs, ("n",), sizes)
+        if np.any((cam < 0) | (cam >= len(self.rig))):
+            raise InputError("cam", f"camera indices in [0, {len(self.rig) - 1}]", f"{cam.min()}..{cam.max()}")
+        t_k = self._kf_times[-1]
+        if t <= t_k:
+            raise InputError("t", f"a frame time after the last keyframe {t_k!r}", repr(t))
+        self.stats["frames"] += 1
+        ns = self.predict(t)
+        if not self._is_keyframe(t, cam, pid, xy, ns, zero_velocity):
+            return self._frame_estimate(t, ns, False, time.perf_counter() - t0, int(cam.shape[0]))
+        self._add_keyframe(t, cam, pid, xy, t_obs, ns, zero_velocity)
+        est = self._frame_estimate(t, gtsam.NavState(self._pose, self._vel), True, time.perf_counter() - t0,
+                                   int(cam.shape[0]))
+        return est
+
+    def _is_keyframe(self, t, cam, pid, xy, ns, zero_velocity) -> bool:
+        c = self.config
+        dt = t - self._kf_times[-1]
+        if dt < c.kf_min_dt:
+            return False
+        if dt >= c.kf_max_dt:
+            return True
+        if zero_velocity:
+            return False
+        m = cam == 0
+        prev = self._last_kf_obs
+        if not prev:
+            return True
+        common = [(i, prev[p]) for i, p in zip(np.flatnonzero(m), pid[m]) if p in prev]
+        if len(common) < c.kf_track_ratio * len(prev):
+            return True
+        if not common:
+            return True
+        # rotation-compensated parallax in camera 0
+        R_rel = self._pose.rotation().matrix().T @ ns.pose().rotation().matrix()   # b_k <- b_now
+        R_c = self._R_ic[0].T @ R_rel @ self._R_ic[0]
+        idx = np.array([i for i, _ in common])
+        a = np.column_stack([xy[idx], np.ones(idx.size)])
+        b = np.column_stack([np.array([x for _, x in common]), np.ones(idx.size)])
+        a = (a / np.linalg.norm(a, axis=1, keepdims=True)) @ R_c.T
+        b = b / np.linalg.norm(b, axis=1, keepdims=True)
+        ang = np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1, 1)))
+        return bool(np.median(ang) >= c.kf_parallax_deg)
+
+    def _sensor_poses(self, t, t_obs, cam, ns):
+        """body_P_sensor per observation (rolling-shutter offsets from the IMU)."""
+        out = [self._T_ic[int(c)] for c in cam]
+        late = np.flatnonzero(t_obs > t + 1e-12)
+        if late.size == 0:
+            return out
+        t_end = float(t_obs.max())
+        kin = ImuKinematics(self._imu(t, t_end), t, t_end, gyro_bias=np.asarray(self._bias.gyroscope()))
+        R_wb = ns.pose().rotation().matrix()
+        v_b = R_wb.T @ np.asarray(ns.velocity())
+        g_b = R_wb.T @ np.array([0.0, 0.0, -self.gravity])
+        terms = kin.at(t_obs[late])
+        ba = np.asarray(self._bias.accelerometer())
+        d = terms.dt
+        p_rel = d[:, None] * v_b + 0.5 * (d * d)[:, None] * g_b + terms.S - terms.B @ ba
+        for j, n in enumerate(late):
+            out[n] = gtsam.Pose3(gtsam.Rot3(terms.R[j]), p_rel[j]).compose(self._T_ic[int(cam[n])])
+        return out
+
+    def _add_keyframe(self, t, cam, pid, xy, t_obs, ns, zero_velocity):
+        c = self.config
+        k_prev = self._k
+        k = k_prev + 1
+        t_prev = self._kf_times[-1]
+        graph = gtsam.NonlinearFactorGraph()
+        values = gtsam.Values()
+        pim = preintegrate(self._imu(t_prev, t), t_prev, t, self.params, self._bias)
+        graph.add(gtsam.CombinedImuFactor(X(k_prev), V(k_prev), X(k), V(k), B(k_prev), B(k), pim))
+        values.insert(X(k), ns.pose())
+        values.insert(V(k), np.asarray(ns.velocity()))
+        values.insert(B(k), self._bias)
+        if zero_velocity:
+            graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, c.zero_velocity_sigma)))
+            graph.add(gtsam.BetweenFactorPose3(X(k_prev), X(k), gtsam.Pose3(),
+                                               gtsam.noiseModel.Isotropic.Sigma(6, c.zero_velocity_sigma * (t - t_prev))))
+        self._kf_times.append(float(t))
+        self._k = k
+        sensor = self._sensor_poses(t, t_obs, cam, ns)
+        pose_k = ns.pose()
+        poses = {k: pose_k}
+        new_lm = 0
+        new_points: dict = {}
+        for n in range(pid.shape[0]):
+            p = int(pid[n])
+            tr = self._tracks.get(p)
+            if tr is None:
+                tr = self._tracks[p] = _Track()
+            if tr.in_graph:
+                # gate gross outliers against the current estimate
+                pt = new_points[p] if p in new_points else self._isam.calculateEstimatePoint3(L(p))
+                if not self._reproj_ok(pose_k.compose(sensor[n]), pt, xy[n], c.outlier_px / self._focal[int(cam[n])]):
+                    self.stats["observations_rejected"] += 1
+                    continue
+                graph.add(self._factor(xy[n], int(cam[n]), k, p, sensor[n]))
+                tr.last_kf = k
+                continue
+            tr.obs.append((k, int(cam[n]), xy[n].copy(), float(t_obs[n]), sensor[n]))
+            tr.last_kf = k
+            if len(tr.obs) >= c.lm_min_obs:
+                pt = self._triangulate(tr, poses)
+                if pt is not None:
+                    values.insert(L(p), pt)
+                    new_points[p] = pt
+                    for (kk, cc, xx, _, sp) in tr.obs:
+                        graph.add(self._factor(xx, cc, kk, p, sp))
+                    tr.in_graph = True
+                    tr.obs = []
+                    new_lm += 1
+        # drop stale held-back tracks
+        horizon = t - 4 * c.kf_max_dt
+        kf_t = self._kf_times
+        for p in [p for p, tr in self._tracks.items() if not tr.in_graph and kf_t[tr.last_kf] < horizon]:
+            del self._tracks[p]
+        try:
+            self._isam.update(graph, values)
+            for _ in range(c.extra_updates):
+                self._isam.update()
+            self.stats["updates"] += 1 + c.extra_updates
+            self._read_latest()
+        except RuntimeError:
+            self._reset(t, ns)
+            return
+        self.stats["keyframes"] += 1
+        self.stats["landmarks_added"] += new_lm
+        self._last_kf_obs = {int(p): xy[i] for i, p in enumerate(pid) if cam[i] == 0}
+        self._trim_imu()
+
+    def _factor(self, xy, cam, k, p, sensor):
+        return gtsam.GenericProjectionFactorCal3_S2(np.asarray(xy, float), self._noise[cam], X(k), L(p), self._cal,
+                                                    False, False, sensor)
+
+    @staticmethod
+    def _reproj_ok(T_wc: gtsam.Pose3, pt, xy, tol) -> bool:
+        pc = T_wc.transformTo(pt)
+        if pc[2] <= 0:
+            return False
+        return bool(np.hypot(pc[0] / pc[2] - xy[0], pc[1] / pc[2] - xy[1]) <= tol)
+
+    def _pose_of(self, k, cache):
+        if k not in cache:
+            cache[k] = self._isam.calculateEstimatePose3(X(k))
+        return cache[k]
+
+    def _triangulate(self, tr: _Track, cache):
+        """Midpoint triangulation with parallax, depth and reprojection checks; None if rejected."""
+        c = self.config
+        centers, rays, Ts = [], [], []
+        for (k, cam, xy, _, sp) in tr.obs:
+            T = self._pose_of(k, cache).compose(sp)
+            Ts.append(T)
+            R = T.rotation().matrix()
+            d = R @ np.array([xy[0], xy[1], 1.0])
+            rays.append(d / np.linalg.norm(d))
+            centers.append(np.asarray(T.translation()))
+        rays = np.array(rays)
+        centers = np.array(centers)
+        if np.linalg.norm(centers - centers[0], axis=1).max() < 1e-3:
+            return None
+        mean = rays.sum(axis=0)
+        mean /= np.linalg.norm(mean)
+        par = 2.0 * np.degrees(np.arccos(np.clip(rays @ mean, -1, 1)).max())
+        if par < c.lm_min_parallax_deg:
+            return None
+        P = np.eye(3)[None] - rays[:, :, None] * rays[:, None, :]
+        A = P.sum(axis=0)
+        if np.linalg.cond(A) > 1e8:
+            return None
+        pt = np.linalg.solve(A, np.einsum("nij,nj->i", P, centers))
+        for (k, cam, xy, _, _), T in zip(tr.obs, Ts):
+            pc = T.transformTo(pt)
+            if not (c.lm_min_depth <= pc[2] <= c.lm_max_depth):
+                return None
+            err = np.hypot(pc[0] / pc[2] - xy[0], pc[1] / pc[2] - xy[1]) * self._focal[cam]
+            if err > c.lm_max_reproj_px:
+                return None
+        return pt
+
+    def _reset(self, t, ns):
+        """Rebuild the smoother from priors on the last good state after a gtsam failure."""
+        self.stats["resets"] += 1
+        bias = self._good[3]
+        k = self._k
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.PriorFactorPose3(X(k), ns.pose(), gtsam.noiseModel.Diagonal.Sigmas(np.array([0.01] * 3 + [0.05] * 3))))
+        g.add(gtsam.PriorFactorVector(V(k), np.asarray(ns.velocity()), gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
+        g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([0.1] * 3 + [0.01] * 3))))
+        v = gtsam.Values()
+        v.insert(X(k), ns.pose())
+        v.insert(V(k), np.asarray(ns.velocity()))
+        v.insert(B(k), bias)
+        self._isam = self._new_isam()
+        self._isam.update(g, v)
+        self._tracks = {}
+        self._last_kf_obs = {}
+        self._read_latest()
+
+
+def _psd(c: np.ndarray, floor: float = 1e-12) -> np.ndarray:
+    c = 0.5 * (c + c.T)
+    w, U = np.linalg.eigh(c)
+    return (U * np.maximum(w, floor)) @ U.T

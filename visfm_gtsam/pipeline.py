@@ -1,0 +1,273 @@
+"""Streaming initialisation policy + VIO: closed form -> LM -> iSAM2.
+
+:class:`VioPipeline` consumes IMU samples and frames in time order:
+
+1. Until initialised, every ``try_every`` frames it looks at the last frames:
+   * static start: if the IMU over the last ``static_window`` s is quiet
+     (accelerometer and gyroscope standard deviations below thresholds) and the
+     tracks do not move (median displacement below ``static_px``), it
+     initialises statically -- gravity from the mean specific force, zero
+     velocity, gyroscope bias from the mean rate -- and the smoother takes over
+     with zero-velocity constraints while the platform stays at rest;
+   * otherwise the closed form on a sliding window of ``window_frames`` frames
+     every ``window_stride`` frames: gyroscope bias by :func:`estimate_gyro_bias`,
+     the p2o (or o2o) solve at that bias with the quality gates, then LM
+     refinement; accepted only when the gates pass and LM converged, else it
+     waits for the next attempt (the reasons are kept).
+2. Once initialised, frames go to :class:`VioSmoother`.
+
+``run_vio`` drives it over recorded data and returns per-frame estimates and a
+report (which policy fired, when, attempts, timings).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ._checks import finite_scalar
+from .closed_form import QualityGates, solve_o2o
+from .closed_form.gyro_bias import estimate_gyro_bias
+from .errors import InputError
+from .graph.build import GraphConfig, gravity_aligned_rotation
+from .graph.refine import RefineConfig, refine
+from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother
+from .types import ImuData, Observations, Rig, Window
+
+__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window"]
+
+
+@dataclass(frozen=True)
+class InitPolicyConfig:
+    """When and how to initialise (see module doc).  Units: s, m/s^2, rad/s, px."""
+
+    window_frames: int = 10
+    window_stride: int = 2
+    try_every: int = 2
+    solver: str = "p2o"
+    estimate_gyro_bias: bool = True
+    acc_bias: bool = False
+    gates: QualityGates = field(default_factory=QualityGates)
+    refine: RefineConfig = field(default_factory=lambda: RefineConfig(max_iterations=15, relative_tol=1e-6,
+                                                                      absolute_tol=1e-6))
+    static_init: bool = True
+    static_window: float = 0.5
+    static_acc_std: float = 0.08
+    static_gyro_std: float = 0.01
+    static_px: float = 1.0
+    max_attempts: int | None = None
+
+    def __post_init__(self):
+        for name in ("window_frames", "window_stride", "try_every"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (3 if name == "window_frames" else 1):
+                raise InputError(f"policy.{name}", "a positive integer (window_frames >= 3)", repr(v))
+        if self.solver not in ("p2o", "o2o"):
+            raise InputError("policy.solver", "'p2o' or 'o2o'", repr(self.solver))
+        for name in ("static_window", "static_acc_std", "static_gyro_std", "static_px"):
+            finite_scalar(f"policy.{name}", getattr(self, name), positive=True)
+
+
+@dataclass(frozen=True)
+class VioConfig:
+    policy: InitPolicyConfig = field(default_factory=InitPolicyConfig)
+    smoother: SmootherConfig = field(default_factory=SmootherConfig)
+    gravity: float = 9.81
+
+
+@dataclass(frozen=True, eq=False)
+class InitReport:
+    """policy: "static" or "closed_form" (None if it never initialised); t: time of
+    the accepted state (s, the data's clock from its start); attempts: closed-form
+    attempts; failures: list of (t, status, reason); window_t0 and refine (the
+    RefineResult) for a closed-form initialisation; elapsed: s spent initialising."""
+
+    policy: str | None
+    t: float | None
+    attempts: int
+    failures: list
+    window_t0: float | None = None
+    refine: object = None
+    elapsed: float = 0.0
+
+
+@dataclass(frozen=True, eq=False)
+class VioRun:
+    estimates: list            # FrameEstimate per frame after initialisation
+    init: InitReport
+    wall_time: float           # s for the whole run
+    data_duration: float       # s of data processed
+    stats: dict
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.data_duration / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def update_times(self) -> np.ndarray:
+        return np.array([e.update_time for e in self.estimates])
+
+
+def frames_window(imu: ImuData, rig: Rig, frames: list, stride: int) -> Window | None:
+    """A Window over ``frames[::stride]`` (the last frame included), or None if it has no track."""
+    fr = frames[::-1][::stride][::-1]
+    t = np.concatenate([f.t_obs for f in fr])
+    if t.size == 0:
+        return None
+    obs = Observations(t, np.concatenate([f.cam for f in fr]), np.concatenate([f.point_id for f in fr]),
+                       np.concatenate([f.xy for f in fr]), np.concatenate([np.full(len(f), f.t) for f in fr]))
+    obs = obs.drop_short_tracks(2)
+    if len(obs) == 0:
+        return None
+    return Window(imu, rig, obs, t0=float(min(fr[0].t, obs.t.min())))
+
+
+class VioPipeline:
+    """Initialisation policy followed by the smoother, fed in time order."""
+
+    def __init__(self, rig: Rig, imu: ImuData, config: VioConfig = VioConfig()):
+        if not isinstance(rig, Rig):
+            raise InputError("rig", "a Rig", type(rig).__name__)
+        if not isinstance(imu, ImuData):
+            raise InputError("imu", "an ImuData", type(imu).__name__)
+        if not isinstance(config, VioConfig):
+            raise InputError("config", "a VioConfig", type(config).__name__)
+        self.rig = rig
+        self.imu = imu
+        self.config = config
+        self.smoother: VioSmoother | None = None
+        self._frames: list = []
+        self._n_frames = 0
+        self._attempts = 0
+        self._failures: list = []
+        self._init_elapsed = 0.0
+        self.init: InitReport = InitReport(None, None, 0, [])
+        focal = [c.K[0, 0] for c in rig.cameras if c.K is not None]
+        self._focal = float(focal[0]) if focal else config.smoother.default_focal
+
+    # ---------------------------------------------------------------- static
+
+    def _static(self, t: float) -> bool:
+        c = self.config.policy
+        imu = self.imu
+        m = (imu.t >= t - c.static_window) & (imu.t <= t)
+        if m.sum() < 5 or t - imu.t[0] < c.static_window:
+            return False
+        if imu.acc[m].std(axis=0).max() > c.static_acc_std or imu.gyro[m].std(axis=0).max() > c.static_gyro_std:
+            return False
+        fr = [f for f in self._frames if f.t >= t - c.static_window]
+        if len(fr) < 2:
+            return False
+        a, b = fr[0], fr[-1]
+        ma, mb = a.cam == 0, b.cam == 0
+        common, ia, ib = np.intersect1d(a.point_id[ma], b.point_id[mb], return_indices=True)
+        if common.size == 0:
+            return True  # nothing tracked: the IMU decides
+        d = np.linalg.norm(a.xy[ma][ia] - b.xy[mb][ib], axis=1) * self._focal
+        return bool(np.median(d) < c.static_px)
+
+    def _static_init(self, t: float):
+        c = self.config.policy
+        imu = self.imu
+        m = (imu.t >= t - c.static_window) & (imu.t <= t)
+        f_mean = imu.acc[m].mean(axis=0)
+        g_body = -f_mean / np.linalg.norm(f_mean) * self.config.gravity
+        R_wb = gravity_aligned_rotation(g_body)
+        bg = imu.gyro[m].mean(axis=0)
+        self.smoother = VioSmoother.from_state(self.rig, t, R_wb, np.zeros(3), np.zeros(3), np.zeros(3), bg,
+                                               sigmas=(0.02, 0.02, 1e-4, 1e-4, 1e-4, 1e-4, 0.01, 0.1, 0.002),
+                                               config=self.config.smoother, gravity=self.config.gravity)
+        self.smoother.add_imu(imu.t, imu.gyro, imu.acc)
+        self.init = InitReport("static", float(t), self._attempts, list(self._failures),
+                               elapsed=self._init_elapsed)
+
+    # ---------------------------------------------------------------- dynamic
+
+    def _try_closed_form(self):
+        c = self.config.policy
+        need = (c.window_frames - 1) * c.window_stride + 1
+        if len(self._frames) < need:
+            return False
+        self._attempts += 1
+        fr = self._frames[-need:]
+        try:
+            w = frames_window(self.imu, self.rig, fr, c.window_stride)
+        except InputError as exc:
+            self._failures.append((fr[-1].t, "input", str(exc)))
+            return False
+        if w is None:
+            self._failures.append((fr[-1].t, "no_data", "no tracks in the window"))
+            return False
+        if c.solver == "p2o" and c.estimate_gyro_bias:
+            seed = estimate_gyro_bias(w, acc_bias=c.acc_bias, gravity=self.config.gravity, gates=c.gates).result
+        else:
+            bg = None
+            if c.estimate_gyro_bias:
+                bg = estimate_gyro_bias(w, acc_bias=c.acc_bias, gravity=self.config.gravity, gates=c.gates).gyro_bias
+            seed = solve_o2o(w, acc_bias=c.acc_bias, gravity=self.config.gravity, gyro_bias=bg, gates=c.gates)
+        if not seed.ok:
+            self._failures.append((fr[-1].t, str(seed.status), seed.reason))
+            return False
+        rr = refine(w, seed, c.refine)
+        if not (rr.ok and rr.converged):
+            self._failures.append((fr[-1].t, str(rr.status), rr.reason or "LM did not converge"))
+            return False
+        self.smoother = VioSmoother.from_refine(rr, w, self.config.smoother)
+        self.smoother.add_imu(self.imu.t, self.imu.gyro, self.imu.acc)
+        self.init = InitReport("closed_form", float(rr.keyframe_times[-1]), self._attempts, list(self._failures),
+                               window_t0=float(w.t0), refine=rr, elapsed=self._init_elapsed)
+        return True
+
+    # ---------------------------------------------------------------- frames
+
+    def add_frame(self, frame) -> FrameEstimate | None:
+        """Process one frame (an object with t, cam, point_id, xy, t_obs); None until initialised."""
+        if self.smoother is not None:
+            zv = self.init.policy == "static" and self._static(frame.t)
+            self._frames.append(frame)
+            self._frames = self._frames[-200:]
+            return self.smoother.add_frame(frame.t, frame.cam, frame.point_id, frame.xy, frame.t_obs,
+                                           zero_velocity=zv)
+        t_start = time.perf_counter()
+        self._frames.append(frame)
+        self._n_frames += 1
+        c = self.config.policy
+        keep = (c.window_frames - 1) * c.window_stride + 1
+        done = False
+        if c.static_init and self._static(frame.t):
+            self._init_elapsed += time.perf_counter() - t_start
+            self._static_init(frame.t)
+            done = True
+        elif self._n_frames % c.try_every == 0 and (c.max_attempts is None or self._attempts < c.max_attempts):
+            done = self._try_closed_form()
+            self._init_elapsed += time.perf_counter() - t_start
+            if done:
+                self.init = InitReport(self.init.policy, self.init.t, self.init.attempts, self.init.failures,
+                                       self.init.window_t0, self.init.refine, self._init_elapsed)
+        self._frames = self._frames[-max(keep, 200):]
+        if done:
+            return self.smoother.estimate()
+        return None
+
+
+def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(), progress=None) -> VioRun:
+    """Run the pipeline over recorded frames (each with t, cam, point_id, xy, t_obs).
+
+    progress: optional callable wrapping the frame iterable (e.g. tqdm).
+    """
+    pipe = VioPipeline(rig, imu, config)
+    t_start = time.perf_counter()
+    estimates = []
+    it = progress(frames) if progress is not None else frames
+    for f in it:
+        if f.t > imu.t[-1]:
+            break
+        est = pipe.add_frame(f)
+        if est is not None:
+            estimates.append(est)
+    wall = time.perf_counter() - t_start
+    last_t = min(frames[-1].t, imu.t[-1]) if frames else 0.0
+    stats = dict(pipe.smoother.stats) if pipe.smoother is not None else {}
+    return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
+                  data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats)
