@@ -11,15 +11,16 @@ import logging as _logging
 from .closed_form import DEFAULT_GATES, NO_GATES, QualityGates, solve_o2o, solve_p2o
 from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
 from .kinematics import ImuKinematics, KinematicTerms
-from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, ImuData, Observations, Rig, Status, Window,
-                    observations_from_pixels)
+from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, Frame, ImuData, Observations, Rig, Status, Window,
+                    frames_from_observations, observations_from_frames, observations_from_pixels)
 
 __version__ = "0.1.0"
 
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
 __all__ = [
-    "ImuData", "Camera", "Rig", "Observations", "Window", "observations_from_pixels",
+    "ImuData", "Camera", "Rig", "Observations", "Window", "Frame", "observations_from_pixels",
+    "frames_from_observations", "observations_from_frames",
     "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
     "QualityGates", "DEFAULT_GATES", "NO_GATES", "ImuKinematics", "KinematicTerms",
     "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",

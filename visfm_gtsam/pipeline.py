@@ -34,7 +34,7 @@ from .errors import InputError
 from .graph.build import GraphConfig, gravity_aligned_rotation
 from .graph.refine import RefineConfig, refine
 from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother
-from .types import ImuData, Observations, Rig, Window
+from .types import ImuData, Rig, Window, observations_from_frames
 
 __all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window"]
 
@@ -112,12 +112,9 @@ class VioRun:
 def frames_window(imu: ImuData, rig: Rig, frames: list, stride: int) -> Window | None:
     """A Window over ``frames[::stride]`` (the last frame included), or None if it has no track."""
     fr = frames[::-1][::stride][::-1]
-    t = np.concatenate([f.t_obs for f in fr])
-    if t.size == 0:
+    if sum(len(f) for f in fr) == 0:
         return None
-    obs = Observations(t, np.concatenate([f.cam for f in fr]), np.concatenate([f.point_id for f in fr]),
-                       np.concatenate([f.xy for f in fr]), np.concatenate([np.full(len(f), f.t) for f in fr]))
-    obs = obs.drop_short_tracks(2)
+    obs = observations_from_frames(fr).drop_short_tracks(2)
     if len(obs) == 0:
         return None
     return Window(imu, rig, obs, t0=float(min(fr[0].t, obs.t.min())))

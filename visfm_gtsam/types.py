@@ -34,6 +34,9 @@ __all__ = [
     "ClosedFormDiagnostics",
     "ClosedFormResult",
     "observations_from_pixels",
+    "Frame",
+    "frames_from_observations",
+    "observations_from_frames",
 ]
 
 
@@ -311,6 +314,61 @@ def observations_from_pixels(rig: Rig, frame_t, cam, point_id, uv) -> Observatio
         if camera.row_time > 0:
             t[m] = frame_t[m] + uv[m, 1] * camera.row_time
     return Observations(t, cam, point_id, xy, frame_t)
+
+
+# ------------------------------------------------------------------------- frames
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """One image of a stream (all cameras): start time t (s) and its observations
+    cam (n,), point_id (n,), xy (n, 2) undistorted normalized, t_obs (n,) exposure
+    times (rolling shutter: t + row * row_time; defaults to t)."""
+
+    t: float
+    cam: np.ndarray
+    point_id: np.ndarray
+    xy: np.ndarray
+    t_obs: np.ndarray | None = None
+
+    def __post_init__(self):
+        _set(self, "t", finite_scalar("frame.t", self.t))
+        sizes: dict = {}
+        _set(self, "cam", int_array("frame.cam", self.cam, ("n",), sizes))
+        _set(self, "point_id", int_array("frame.point_id", self.point_id, ("n",), sizes))
+        _set(self, "xy", float_array("frame.xy", self.xy, ("n", 2), sizes))
+        if self.t_obs is None:
+            t_obs = np.full(self.cam.shape[0], self.t)
+            t_obs.setflags(write=False)
+        else:
+            t_obs = float_array("frame.t_obs", self.t_obs, ("n",), sizes)
+            if np.any(t_obs < self.t - 1e-12):
+                raise InputError("frame.t_obs", f"times >= the frame time {self.t!r}", f"min {t_obs.min()!r}")
+        _set(self, "t_obs", t_obs)
+
+    def __len__(self) -> int:
+        return int(self.cam.shape[0])
+
+
+def frames_from_observations(obs: Observations) -> list:
+    """Split observations into frames by their frame start time (sorted)."""
+    order = np.argsort(obs.frame_t, kind="stable")
+    ft = obs.frame_t[order]
+    cuts = np.flatnonzero(np.diff(ft) > 0) + 1
+    out = []
+    for idx in np.split(order, cuts):
+        if idx.size:
+            out.append(Frame(float(obs.frame_t[idx[0]]), obs.cam[idx], obs.point_id[idx], obs.xy[idx], obs.t[idx]))
+    return out
+
+
+def observations_from_frames(frames) -> Observations:
+    """Concatenate frames into Observations (frame_t = each frame's start time)."""
+    if len(frames) == 0:
+        raise InputError("frames", "at least one frame", "0")
+    return Observations(np.concatenate([f.t_obs for f in frames]), np.concatenate([f.cam for f in frames]),
+                        np.concatenate([f.point_id for f in frames]), np.concatenate([f.xy for f in frames]),
+                        np.concatenate([np.full(len(f), f.t) for f in frames]))
 
 
 # ------------------------------------------------------------------------ window

@@ -16,26 +16,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from ..types import ImuData, Observations, Rig, Window
+from ..types import Frame, ImuData, Observations, Rig, Window, observations_from_frames
 from .scene import ImuNoise, _pixels_to_obs, make_rig, project_points, sample_imu
 from .trajectory import Trajectory, walking_trajectory
 
 __all__ = ["Frame", "SimStream", "simulate_stream"]
-
-
-@dataclass(frozen=True, eq=False)
-class Frame:
-    """One image (all cameras) of a stream: start time t, and per observation
-    cam (n,), point_id (n,), xy (n, 2) normalized, t_obs (n,) exposure time."""
-
-    t: float
-    cam: np.ndarray
-    point_id: np.ndarray
-    xy: np.ndarray
-    t_obs: np.ndarray
-
-    def __len__(self) -> int:
-        return int(self.cam.shape[0])
 
 
 @dataclass(eq=False)
@@ -56,10 +41,7 @@ class SimStream:
         fr = self.frames[i0:i1:stride]
         if not fr:
             raise InputError("frames", f"a non-empty range of the {len(self.frames)} frames", f"[{i0}, {i1})")
-        obs = Observations(np.concatenate([f.t_obs for f in fr]), np.concatenate([f.cam for f in fr]),
-                           np.concatenate([f.point_id for f in fr]), np.concatenate([f.xy for f in fr]),
-                           np.concatenate([np.full(len(f), f.t) for f in fr]))
-        return obs.drop_short_tracks(2)
+        return observations_from_frames(fr).drop_short_tracks(2)
 
     def window(self, i0: int, n_frames: int, stride: int) -> Window:
         obs = self.observations(i0, i0 + (n_frames - 1) * stride + 1, stride)
