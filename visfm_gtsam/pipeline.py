@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._checks import finite_scalar
-from .closed_form import QualityGates, solve_o2o
+from .closed_form import QualityGates, solve_o2o, solve_p2o
 from .closed_form.gyro_bias import estimate_gyro_bias
 from .errors import InputError
 from .graph.build import GraphConfig, gravity_aligned_rotation
@@ -36,7 +36,8 @@ from .graph.refine import RefineConfig, refine
 from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother
 from .types import ImuData, Rig, Window, observations_from_frames
 
-__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window"]
+__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window",
+           "InitOutcome", "initialise_window"]
 
 
 @dataclass(frozen=True)
@@ -100,6 +101,7 @@ class VioRun:
     wall_time: float           # s for the whole run
     data_duration: float       # s of data processed
     stats: dict
+    keyframes: dict | None = None  # smoothed keyframe states at the end (VioSmoother.keyframe_states)
 
     @property
     def real_time_factor(self) -> float:
@@ -118,6 +120,60 @@ def frames_window(imu: ImuData, rig: Rig, frames: list, stride: int) -> Window |
     if len(obs) == 0:
         return None
     return Window(imu, rig, obs, t0=float(min(fr[0].t, obs.t.min())))
+
+
+@dataclass(frozen=True, eq=False)
+class InitOutcome:
+    """One initialisation attempt on a window.
+
+    v0, g0 (3,): IMU velocity and gravity in the RCS (IMU frame at window.t0;
+    refined frame when LM ran), acc_bias, gyro_bias (gtsam sign), status/reason
+    of the last stage that ran, iterations (LM, 0 without), elapsed (s).
+    """
+
+    window: Window
+    closed_form: object
+    gyro: object
+    refine: object
+    ok: bool
+    status: str
+    reason: str
+    v0: np.ndarray
+    g0: np.ndarray
+    acc_bias: np.ndarray
+    gyro_bias: np.ndarray
+    iterations: int
+    elapsed: float
+
+
+def initialise_window(window: Window, *, solver: str = "p2o", estimate_gyro: bool = True, acc_bias: bool = False,
+                      gravity: float = 9.81, gates: QualityGates | None = None,
+                      refine_config: RefineConfig | None = None, do_refine: bool = True) -> InitOutcome:
+    """Closed form (with gyroscope-bias estimation) -> quality gates -> LM on one window."""
+    if solver not in ("p2o", "o2o"):
+        raise InputError("solver", "'p2o' or 'o2o'", repr(solver))
+    t_start = time.perf_counter()
+    gyro = None
+    bg = None
+    if estimate_gyro:
+        gyro = estimate_gyro_bias(window, acc_bias=acc_bias, gravity=gravity, gates=gates)
+        bg = gyro.gyro_bias
+    if solver == "p2o":
+        seed = gyro.result if gyro is not None else solve_p2o(window, acc_bias=acc_bias, gravity=gravity, gates=gates)
+    else:
+        seed = solve_o2o(window, acc_bias=acc_bias, gravity=gravity, gyro_bias=bg, gates=gates)
+    rr = None
+    state = (seed.v0, seed.g0, seed.acc_bias, seed.gyro_bias)
+    status, reason, ok, iters = str(seed.status), seed.reason, seed.ok, 0
+    if seed.ok and do_refine:
+        rr = refine(window, seed, refine_config or RefineConfig())
+        iters = rr.iterations
+        state = (rr.v0, rr.g0, rr.acc_bias, rr.gyro_bias)
+        ok, status, reason = rr.ok, str(rr.status), rr.reason  # rr.ok implies converged
+    return InitOutcome(window=window, closed_form=seed, gyro=gyro, refine=rr, ok=bool(ok), status=status,
+                       reason=reason, v0=np.asarray(state[0]), g0=np.asarray(state[1]),
+                       acc_bias=np.asarray(state[2]), gyro_bias=np.asarray(state[3]), iterations=int(iters),
+                       elapsed=time.perf_counter() - t_start)
 
 
 class VioPipeline:
@@ -196,20 +252,12 @@ class VioPipeline:
         if w is None:
             self._failures.append((fr[-1].t, "no_data", "no tracks in the window"))
             return False
-        if c.solver == "p2o" and c.estimate_gyro_bias:
-            seed = estimate_gyro_bias(w, acc_bias=c.acc_bias, gravity=self.config.gravity, gates=c.gates).result
-        else:
-            bg = None
-            if c.estimate_gyro_bias:
-                bg = estimate_gyro_bias(w, acc_bias=c.acc_bias, gravity=self.config.gravity, gates=c.gates).gyro_bias
-            seed = solve_o2o(w, acc_bias=c.acc_bias, gravity=self.config.gravity, gyro_bias=bg, gates=c.gates)
-        if not seed.ok:
-            self._failures.append((fr[-1].t, str(seed.status), seed.reason))
+        out = initialise_window(w, solver=c.solver, estimate_gyro=c.estimate_gyro_bias, acc_bias=c.acc_bias,
+                                gravity=self.config.gravity, gates=c.gates, refine_config=c.refine)
+        if not out.ok:
+            self._failures.append((fr[-1].t, out.status, out.reason))
             return False
-        rr = refine(w, seed, c.refine)
-        if not (rr.ok and rr.converged):
-            self._failures.append((fr[-1].t, str(rr.status), rr.reason or "LM did not converge"))
-            return False
+        rr = out.refine
         self.smoother = VioSmoother.from_refine(rr, w, self.config.smoother)
         self.smoother.add_imu(self.imu.t, self.imu.gyro, self.imu.acc)
         self.init = InitReport("closed_form", float(rr.keyframe_times[-1]), self._attempts, list(self._failures),
@@ -266,5 +314,6 @@ def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(
     wall = time.perf_counter() - t_start
     last_t = min(frames[-1].t, imu.t[-1]) if frames else 0.0
     stats = dict(pipe.smoother.stats) if pipe.smoother is not None else {}
+    kfs = pipe.smoother.keyframe_states() if pipe.smoother is not None else None
     return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
-                  data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats)
+                  data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats, keyframes=kfs)

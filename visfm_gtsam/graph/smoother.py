@@ -310,6 +310,20 @@ class VioSmoother:
         """The latest keyframe's state."""
         return self._frame_estimate(self._kf_times[-1], gtsam.NavState(self._pose, self._vel), True, 0.0, 0)
 
+    def keyframe_states(self) -> dict:
+        """Smoothed states of every keyframe so far: t (K,), R_wb (K,3,3), p_w, v_w (K,3), acc_bias, gyro_bias (K,3).
+
+        Keyframes before the last reset (if any) are not included.
+        """
+        vals = self._isam.calculateEstimate()
+        ks = [k for k in range(len(self._kf_times)) if vals.exists(X(k))]
+        R = np.array([vals.atPose3(X(k)).rotation().matrix() for k in ks])
+        p = np.array([vals.atPose3(X(k)).translation() for k in ks])
+        v = np.array([vals.atVector(V(k)) for k in ks])
+        b = [vals.atConstantBias(B(k)) for k in ks]
+        return {"t": np.array([self._kf_times[k] for k in ks]), "R_wb": R, "p_w": p, "v_w": v,
+                "acc_bias": np.array([x.accelerometer() for x in b]), "gyro_bias": np.array([x.gyroscope() for x in b])}
+
     def covariance(self) -> dict:
         """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6)."""
         k = self._k
