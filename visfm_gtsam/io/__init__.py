@@ -7,5 +7,6 @@ raises :class:`DataFormatError` naming the file and the column, key or line.
 """
 
 from .eqvio import EqvioData, default_eqvio_path, read_eqvio
+from .recording import Recording, load_recording
 
-__all__ = ["EqvioData", "read_eqvio", "default_eqvio_path"]
+__all__ = ["EqvioData", "read_eqvio", "default_eqvio_path", "Recording", "load_recording"]

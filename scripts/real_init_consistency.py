@@ -1,0 +1,86 @@
+#!/usr/bin/env python
+"""Consistency of `visfm init` on real data, measured against the VIO's smoothed estimate.
+
+The embedded data (EuRoC V1_01, first 30 s) has no ground truth here, so each
+initialisation window's velocity and gravity direction (IMU frame at t0) are
+compared with the smoothed iSAM2 estimate at t0 of a full `visfm vio` run over
+the same data.  This measures agreement with a much longer-baseline estimate,
+not absolute accuracy (both use the same tracks and IMU).
+
+Prints, per setting (frames x stride, solver, refinement), the success rate and
+the median / 90th-percentile velocity difference (m/s) and gravity-direction
+difference (deg) over windows starting at keyframe times in [t_min, t_max].
+
+    python scripts/real_init_consistency.py [DATA] [--t-min 6] [--t-max 27] [--step 0.5]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from visfm_gtsam.io import load_recording
+from visfm_gtsam.lie import angle_between
+from visfm_gtsam.pipeline import initialise_window, run_vio
+from visfm_gtsam.types import Window, observations_from_frames
+
+SETTINGS = [  # frames, stride, solver, refine
+    (10, 2, "p2o", False), (10, 2, "p2o", True),
+    (10, 4, "p2o", False), (10, 4, "p2o", True),
+    (15, 3, "p2o", True), (20, 2, "p2o", True),
+    (10, 4, "o2o", False), (10, 4, "o2o", True),
+]
+
+
+def window_at(rec, i0, frames, stride):
+    fr = rec.frames[i0:i0 + (frames - 1) * stride + 1:stride]
+    obs = observations_from_frames(fr).drop_short_tracks(2)
+    return Window(rec.imu, rec.rig, obs, t0=fr[0].t)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("data", nargs="?", default=None)
+    ap.add_argument("--t-min", type=float, default=6.0)
+    ap.add_argument("--t-max", type=float, default=27.0)
+    ap.add_argument("--step", type=float, default=0.5)
+    args = ap.parse_args(argv)
+    rec = load_recording(args.data)
+    run = run_vio(rec.imu, rec.rig, rec.frames)
+    kf = run.keyframes
+    print(f"reference: visfm vio, initialised by {run.init.policy} at {run.init.t:.2f} s, "
+          f"{len(kf['t'])} keyframes")
+    grid = np.arange(args.t_min, args.t_max, args.step)
+    picks = sorted({int(np.argmin(np.abs(kf["t"] - t))) for t in grid})
+    print()
+    print("| frames | stride | window s | solver | LM | windows | ok % | median dv m/s | p90 dv m/s | "
+          "median dg deg | p90 dg deg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for frames, stride, solver, do_refine in SETTINGS:
+        dv, dg, n_ok, n = [], [], 0, 0
+        for k in picks:
+            t0 = float(kf["t"][k])
+            i0 = rec.frame_index_at(t0)
+            if i0 + (frames - 1) * stride >= len(rec.frames):
+                continue
+            n += 1
+            out = initialise_window(window_at(rec, i0, frames, stride), solver=solver, do_refine=do_refine)
+            if not out.ok:
+                continue
+            n_ok += 1
+            R = kf["R_wb"][k]
+            dv.append(float(np.linalg.norm(out.v0 - R.T @ kf["v_w"][k])))
+            dg.append(float(np.degrees(angle_between(out.g0, R.T @ np.array([0.0, 0.0, -1.0])))))
+        span = (frames - 1) * stride / 20.0
+        if dv:
+            print(f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | {n} | "
+                  f"{100 * n_ok / max(n, 1):.0f} | {np.median(dv):.3f} | {np.percentile(dv, 90):.3f} | "
+                  f"{np.median(dg):.2f} | {np.percentile(dg, 90):.2f} |")
+        else:
+            print(f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | {n} | 0 | - | - | - | - |")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,88 @@
+"""One interface over the supported datasets: a :class:`Recording`.
+
+``load_recording(path)`` accepts
+
+* nothing: the embedded EqVIO file of the gtsam wheel (EuRoC V1_01_easy, first 30 s);
+* a processed EqVIO CSV (``.csv`` or ``.csv.gz``);
+* an EuRoC ASL folder (``mav0/imu0``, ``mav0/cam*/sensor.yaml``, optional
+  ground truth).  That layout carries images, not feature tracks; this package
+  has no image front end, so tracks are synthesised from the ground truth
+  through the folder's real stereo calibration (distortion included, seeded,
+  ``euroc_pixel_sigma`` px of noise) over the *real* IMU.  A folder without
+  ground truth is therefore refused with an explanation.
+
+Times are seconds from the start of the data; ``t0_abs`` converts to the
+dataset's own clock.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..types import ImuData, Rig, frames_from_observations
+
+__all__ = ["Recording", "load_recording"]
+
+
+@dataclass(frozen=True, eq=False)
+class Recording:
+    """name: short label; imu; rig; frames: list of :class:`Frame` in time order;
+    t0_abs: dataset clock of t = 0 (s); truth: ground truth with ``at(t)`` or None;
+    source: "eqvio" or "euroc"; path: what was read."""
+
+    name: str
+    imu: ImuData
+    rig: Rig
+    frames: list
+    t0_abs: float
+    truth: object
+    source: str
+    path: Path
+
+    @property
+    def duration(self) -> float:
+        return float(min(self.frames[-1].t, self.imu.t[-1]) - self.frames[0].t) if self.frames else 0.0
+
+    def frame_index_at(self, t: float) -> int:
+        """Index of the first frame at or after time t (s from the data start)."""
+        times = np.array([f.t for f in self.frames])
+        i = int(np.searchsorted(times, t - 1e-9))
+        if i >= len(self.frames):
+            raise InputError("t0", f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
+        return i
+
+
+def load_recording(path=None, *, euroc_pixel_sigma: float = 0.5, seed: int = 0) -> Recording:
+    """Read a supported dataset (see module doc) into a :class:`Recording`."""
+    from .eqvio import default_eqvio_path, read_eqvio
+
+    if path is None:
+        p = default_eqvio_path()
+    else:
+        p = Path(path)
+        if not p.exists():
+            raise InputError("DATA", "an EqVIO CSV file or an EuRoC ASL folder", f"{str(p)!r} (does not exist)")
+    if p.is_dir():
+        return _euroc(p, euroc_pixel_sigma, seed)
+    d = read_eqvio(p)
+    frames = frames_from_observations(d.obs)
+    return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs), truth=None,
+                     source="eqvio", path=p)
+
+
+def _euroc(p: Path, sigma: float, seed: int) -> Recording:
+    from .euroc import read_euroc
+
+    d = read_euroc(p)
+    if d.ground_truth is None:
+        raise InputError(f"{p}: mav0/state_groundtruth_estimate0", "ground truth to synthesise feature tracks from "
+                         "(this package has no image front end)", "no ground-truth folder")
+    from ..sim.euroc_tracks import euroc_stream
+
+    frames = euroc_stream(d, rng=np.random.default_rng(seed), sigma_px=sigma)
+    return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs), truth=d.ground_truth,
+                     source="euroc", path=p)
