@@ -1,0 +1,11 @@
+"""Dataset readers and writers: the embedded EqVIO CSV, EuRoC ASL folders, TUM trajectories.
+
+Readers return frozen dataclasses of the core types (:class:`ImuData`,
+:class:`Observations`, :class:`Rig`) with times in seconds from the start of
+the data and the dataset's own clock kept as ``t0_abs``.  A malformed file
+raises :class:`DataFormatError` naming the file and the column, key or line.
+"""
+
+from .eqvio import EqvioData, default_eqvio_path, read_eqvio
+
+__all__ = ["EqvioData", "read_eqvio", "default_eqvio_path"]

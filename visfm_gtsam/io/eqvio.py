@@ -1,0 +1,243 @@
+"""Reader of the processed EqVIO CSV shipped with the gtsam wheel.
+
+``eqvio_processed_30s.csv`` (``gtsam.findExampleDataFile``) holds the first
+30 s of EuRoC V1_01_easy: 200 Hz IMU and 20 Hz feature tracks of the left
+camera, in one CSV with the header
+``row_type,t_abs,t_rel,seq,frame_idx,landmark_id,gx,gy,gz,ax,ay,az,bgx,bgy,bgz,bax,bay,baz,u_norm,v_norm,key,value``:
+
+* ``meta`` rows: ``key``/``value`` pairs (camera_fx/fy/cx/cy in pixels;
+  ``T_ci_tx..tz`` m and ``T_ci_qw..qz``: pose of the camera in the IMU frame,
+  like EuRoC's ``T_BS``; ``t0_abs``: dataset clock of the first row, s; ...).
+* ``imu`` rows: gyro ``gx gy gz`` rad/s and specific force ``ax ay az`` m/s^2 in
+  the IMU frame (the ``b*`` columns are zeros and ignored).
+* ``vision_feature`` rows: ``frame_idx``, ``landmark_id`` and ``u_norm v_norm``,
+  *undistorted* normalized image coordinates (x/z, y/z).
+
+Times are the ``t_rel`` column: seconds from the start of the data (t = 0 at
+the first row); ``t0_abs + t`` is the dataset clock.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import types as _pytypes
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..types import Camera, ImuData, Observations, Rig
+from ._common import as_path, check_imu, check_increasing, data_error, find_file, parse_table
+
+__all__ = ["EqvioData", "read_eqvio", "default_eqvio_path", "EQVIO_FILENAME"]
+
+EQVIO_FILENAME = "eqvio_processed_30s.csv"
+
+#: image size of the EuRoC cameras, used when the meta rows do not give one
+DEFAULT_SIZE = (752, 480)
+
+_COLUMNS = ("row_type", "t_abs", "t_rel", "frame_idx", "landmark_id", "gx", "gy", "gz", "ax", "ay", "az",
+            "u_norm", "v_norm", "key", "value")
+_META_INTRINSICS = ("camera_fx", "camera_fy", "camera_cx", "camera_cy")
+_META_EXTRINSIC = ("T_ci_tx", "T_ci_ty", "T_ci_tz", "T_ci_qw", "T_ci_qx", "T_ci_qy", "T_ci_qz")
+
+
+@dataclass(frozen=True, eq=False)
+class EqvioData:
+    """Contents of a processed EqVIO file.
+
+    imu: 200 Hz samples, t in s from the data start.  obs: camera 0
+    observations, t = frame_t = frame time (s, same clock), xy undistorted
+    normalized coordinates, point_id = landmark id.  frame_index (N,): the
+    ``frame_idx`` of each observation; frame_times (F,): times of the frames
+    that have observations, in frame-index order, s.  rig: one pinhole camera (K from the
+    meta rows, no distortion because the coordinates are already undistorted,
+    T_imu_cam from ``T_ci_*``).  t0_abs: dataset clock of t = 0, s.  meta:
+    read-only mapping of the raw meta key/value strings.  path: the file read.
+    """
+
+    imu: ImuData
+    obs: Observations
+    rig: Rig
+    frame_index: np.ndarray
+    frame_times: np.ndarray
+    t0_abs: float
+    meta: _pytypes.MappingProxyType
+    path: Path
+
+    @property
+    def duration(self) -> float:
+        """Time spanned by the IMU, s."""
+        return float(self.imu.t[-1] - self.imu.t[0])
+
+
+def default_eqvio_path() -> Path:
+    """Location of ``eqvio_processed_30s.csv`` inside the installed gtsam wheel.
+
+    Looks in the wheel's ``Data`` folder without importing gtsam; falls back to
+    ``gtsam.findExampleDataFile``.
+    """
+    spec = importlib.util.find_spec("gtsam")
+    if spec is not None and spec.submodule_search_locations:
+        for loc in spec.submodule_search_locations:
+            p = Path(loc) / "Data" / EQVIO_FILENAME
+            if p.is_file():
+                return p
+    try:
+        import gtsam  # only for the example-data lookup
+        return Path(gtsam.findExampleDataFile(EQVIO_FILENAME))
+    except Exception as exc:  # ImportError, or gtsam's own "not found"
+        raise data_error(EQVIO_FILENAME, "file", "the example file shipped with the gtsam wheel",
+                         f"not found ({type(exc).__name__}: {exc})", "pass the path explicitly") from None
+
+
+def _meta_float(path, meta: dict, key: str, lines: dict) -> float:
+    if key not in meta:
+        raise data_error(path, f"meta '{key}'", "a meta row with this key", "missing")
+    try:
+        v = float(meta[key])
+    except ValueError:
+        raise data_error(path, f"meta '{key}'", "a number", f"{meta[key]!r} at line {lines[key]}") from None
+    if not np.isfinite(v):
+        raise data_error(path, f"meta '{key}'", "a finite number", f"{meta[key]!r} at line {lines[key]}")
+    return v
+
+
+def _meta_size(path, meta: dict, lines: dict) -> tuple:
+    out = []
+    for keys, default in ((("camera_width", "image_width", "width"), DEFAULT_SIZE[0]),
+                          (("camera_height", "image_height", "height"), DEFAULT_SIZE[1])):
+        key = next((k for k in keys if k in meta), None)
+        if key is None:
+            out.append(default)
+            continue
+        v = _meta_float(path, meta, key, lines)
+        if v <= 0 or v != int(v):
+            raise data_error(path, f"meta '{key}'", "a positive integer (pixels)", f"{meta[key]!r}")
+        out.append(int(v))
+    return tuple(out)
+
+
+def read_eqvio(path=None, *, max_imu_gap: float | None = None) -> EqvioData:
+    """Read a processed EqVIO CSV (default: the file shipped with gtsam).
+
+    path: the CSV (``.csv`` or ``.csv.gz``); None = :func:`default_eqvio_path`.
+    max_imu_gap: largest accepted interval between IMU samples, s (None: 10x
+    the median interval).
+
+    Raises :class:`DataFormatError` naming the file and the column, key or line
+    for: a missing file or column, missing meta keys (intrinsics, ``T_ci_*``),
+    non-numeric or non-finite cells, non-increasing IMU times, frames whose
+    rows disagree on the time or go back in time, a landmark twice in a frame,
+    IMU gaps, an accelerometer not in m/s^2, a non-unit extrinsic quaternion,
+    or a ``measurement_space`` other than normalized.
+    """
+    path = default_eqvio_path() if path is None else find_file(as_path(path))
+    table = parse_table(path, delimiter=",")
+    idx = table.index(_COLUMNS)
+    col = dict(zip(_COLUMNS, idx))
+    j_type = col["row_type"]
+    kinds = [r[j_type].strip() for r in table.rows]
+    sel = {"meta": [], "imu": [], "vision_feature": []}
+    for i, k in enumerate(kinds):
+        b = sel.get(k)
+        if b is None:
+            raise data_error(path, "column 'row_type'", "one of 'meta', 'imu', 'vision_feature'",
+                             f"{k!r} at line {table.lines[i]}")
+        b.append(i)
+
+    # meta rows: key -> value (raw strings)
+    meta, meta_lines = {}, {}
+    jk, jv = col["key"], col["value"]
+    for i in sel["meta"]:
+        key = table.rows[i][jk].strip()
+        if not key:
+            raise data_error(path, "column 'key'", "a non-empty meta key", f"'' at line {table.lines[i]}")
+        if key in meta:
+            raise data_error(path, f"meta '{key}'", "each meta key once",
+                             f"repeated at lines {meta_lines[key]} and {table.lines[i]}")
+        meta[key] = table.rows[i][jv].strip()
+        meta_lines[key] = int(table.lines[i])
+    space = meta.get("measurement_space")
+    if space is not None and space != "normalized":
+        raise data_error(path, "meta 'measurement_space'", "'normalized' (undistorted normalized coordinates)",
+                         f"{space!r}")
+
+    # IMU
+    if len(sel["imu"]) < 2:
+        raise data_error(path, "row_type 'imu'", "at least 2 imu rows", f"{len(sel['imu'])}")
+    imu_rows = sel["imu"]
+    imu_vals = table.floats(("t_rel", "gx", "gy", "gz", "ax", "ay", "az"), select=imu_rows)
+    imu_lines = table.lines[imu_rows]
+    t_imu = imu_vals[:, 0]
+    check_increasing(path, "t_rel", t_imu, imu_lines)
+    check_imu(path, t_imu, imu_vals[:, 4:7], imu_lines, "t_rel", "ax", max_gap=max_imu_gap)
+    imu = ImuData(t_imu, imu_vals[:, 1:4], imu_vals[:, 4:7])
+
+    # vision features
+    vis_rows = sel["vision_feature"]
+    if not vis_rows:
+        raise data_error(path, "row_type 'vision_feature'", "at least one vision_feature row", "none")
+    vis_lines = table.lines[vis_rows]
+    fv = table.floats(("t_rel", "u_norm", "v_norm"), select=vis_rows)
+    frame = table.ints("frame_idx", select=vis_rows, what="an integer frame index")
+    lid = table.ints("landmark_id", select=vis_rows, what="an integer landmark id")
+    if np.any(frame < 0):
+        i = int(np.argmax(frame < 0))
+        raise data_error(path, "column 'frame_idx'", "a non-negative frame index",
+                         f"{frame[i]} at line {vis_lines[i]}")
+    t_obs = fv[:, 0]
+    n_frames = int(frame.max()) + 1
+    # one time per frame, increasing with the frame index
+    ft = np.full(n_frames, np.nan)
+    first = np.full(n_frames, -1)
+    order = np.argsort(frame, kind="stable")
+    fs = frame[order]
+    starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
+    first[fs[starts]] = order[starts]
+    ft[fs[starts]] = t_obs[order[starts]]
+    mismatch = t_obs != ft[frame]
+    if np.any(mismatch):
+        i = int(np.argmax(mismatch))
+        f = int(frame[i])
+        raise data_error(path, "column 't_rel'", f"one time per frame (frame {f}: {float(ft[f])!r} at line "
+                         f"{vis_lines[first[f]]})", f"{float(t_obs[i])!r} at line {vis_lines[i]}")
+    present = np.flatnonzero(first >= 0)
+    check_increasing(path, "t_rel", ft[present], vis_lines[first[present]])
+    o2 = np.lexsort((lid, frame))
+    same = (np.diff(frame[o2]) == 0) & (np.diff(lid[o2]) == 0)
+    if np.any(same):
+        a, b = sorted(o2[[int(np.argmax(same)), int(np.argmax(same)) + 1]])
+        raise data_error(path, "column 'landmark_id'", "each landmark at most once per frame",
+                         f"landmark {lid[a]} twice in frame {frame[a]} (lines {vis_lines[a]} and {vis_lines[b]})")
+    obs = Observations(t_obs, np.zeros(t_obs.shape[0], dtype=np.int64), lid, fv[:, 1:3], t_obs)
+
+    # camera from the meta rows
+    fx, fy, cx, cy = (_meta_float(path, meta, k, meta_lines) for k in _META_INTRINSICS)
+    if fx <= 0 or fy <= 0:
+        raise data_error(path, "meta 'camera_fx'/'camera_fy'", "positive focal lengths (pixels)", f"{fx}, {fy}")
+    tx, ty, tz, qw, qx, qy, qz = (_meta_float(path, meta, k, meta_lines) for k in _META_EXTRINSIC)
+    q = np.array([qw, qx, qy, qz])
+    qn = float(np.linalg.norm(q))
+    if abs(qn - 1.0) > 1e-3:
+        raise data_error(path, "meta 'T_ci_q*'", "a unit quaternion (|q| = 1 within 1e-3)", f"|q| = {qn:.6g}")
+    from ..lie import quat_to_rot
+
+    T = np.eye(4)
+    T[:3, :3] = quat_to_rot(q / qn)[0]
+    T[:3, 3] = (tx, ty, tz)
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    width, height = _meta_size(path, meta, meta_lines)
+    rig = Rig((Camera(T, K=K, dist=None, width=width, height=height),))
+
+    if "t0_abs" in meta:
+        t0_abs = _meta_float(path, meta, "t0_abs", meta_lines)
+    else:  # the dataset clock of the first data row minus its relative time
+        i0 = min(imu_rows[0], vis_rows[0])
+        (tab,) = table.floats(("t_abs", "t_rel"), select=[i0])
+        t0_abs = float(tab[0] - tab[1])
+    frame_times = ft[present]
+    frame_times.setflags(write=False)
+    frame.setflags(write=False)
+    return EqvioData(imu=imu, obs=obs, rig=rig, frame_index=frame, frame_times=frame_times, t0_abs=t0_abs,
+                     meta=_pytypes.MappingProxyType(meta), path=path)
