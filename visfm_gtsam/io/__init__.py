@@ -9,6 +9,8 @@ raises :class:`DataFormatError` naming the file and the column, key or line.
 from .eqvio import EqvioData, default_eqvio_path, read_eqvio
 from .euroc import EurocData, ImuNoiseParams, read_euroc, read_euroc_camera_yaml, read_euroc_imu_yaml
 from .groundtruth import GroundTruth, GroundTruthStates
+from .tum import TumTrajectory, read_tum, write_tum
 
 __all__ = ["EqvioData", "read_eqvio", "default_eqvio_path", "EurocData", "ImuNoiseParams", "read_euroc",
-           "read_euroc_camera_yaml", "read_euroc_imu_yaml", "GroundTruth", "GroundTruthStates"]
+           "read_euroc_camera_yaml", "read_euroc_imu_yaml", "GroundTruth", "GroundTruthStates",
+           "TumTrajectory", "read_tum", "write_tum"]
