@@ -1,5 +1,7 @@
-"""Synthetic scenes that reproduce the paper's set-up (Sec. VI-A/B)."""
+"""Synthetic scenes that reproduce the paper's set-up (Sec. VI-A/B), and synthetic
+feature tracks over real EuRoC IMU data (:mod:`.euroc_tracks`)."""
 
+from .euroc_tracks import EurocTrackWindow, EurocWindowTruth, euroc_frame_times, euroc_window
 from .scene import (ImuNoise, SimSequence, SimWindow, WindowTruth, distort, make_rig, project_points,
                     sample_imu, simulate_window)
 from .trajectory import (Sinusoids, Trajectory, constant_velocity_trajectory, planar_translation_trajectory,
@@ -8,4 +10,4 @@ from .trajectory import (Sinusoids, Trajectory, constant_velocity_trajectory, pl
 __all__ = ["ImuNoise", "SimSequence", "SimWindow", "WindowTruth", "distort", "make_rig", "project_points",
            "sample_imu", "simulate_window", "Sinusoids", "Trajectory", "constant_velocity_trajectory",
            "planar_translation_trajectory", "pure_rotation_trajectory", "static_trajectory",
-           "walking_trajectory"]
+           "walking_trajectory", "EurocTrackWindow", "EurocWindowTruth", "euroc_frame_times", "euroc_window"]
