@@ -75,6 +75,14 @@ def test_eqvio_camera_equals_meta_rows(eqvio):
     assert np.allclose(cam.T_imu_cam, T_bs, atol=1e-9)
 
 
+def test_eqvio_default_path_is_gtsams_example_file():
+    import gtsam
+
+    from visfm_gtsam.io import default_eqvio_path
+
+    assert default_eqvio_path().resolve() == Path(gtsam.findExampleDataFile("eqvio_processed_30s.csv")).resolve()
+
+
 def test_eqvio_is_fast():
     path = read_eqvio().path
     best = np.inf
