@@ -16,14 +16,63 @@ __all__ = ["main", "build_parser"]
 
 
 def _add_demo(sub):
-    p = sub.add_parser("demo", help="run the closed-form solvers on synthetic and embedded real windows")
-    p.add_argument("--seed", type=int, default=0, help="seed of the synthetic part")
+    p = sub.add_parser("demo", help="vio on the embedded real data (EuRoC V1_01, 30 s) with default settings")
+    p.add_argument("--out", default="visfm_demo", help="output folder (default ./visfm_demo)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_run_demo)
 
 
 def _run_demo(args) -> int:
     from .demo import run_demo
-    return run_demo(seed=args.seed)
+    return run_demo(out=args.out, plots=not args.no_plots, progress=not args.quiet)
+
+
+def _add_init(sub):
+    from .pipeline import InitDefaults
+    d = InitDefaults()
+    p = sub.add_parser("init", help="initialise on the window that starts at --t0 (closed form + gates + LM)")
+    p.add_argument("data", nargs="?", default=None, help="EqVIO CSV or EuRoC ASL folder (default: embedded data)")
+    p.add_argument("--t0", type=float, required=True, help="window start, s from the start of the data")
+    p.add_argument("--frames", type=int, default=d.frames, help=f"frames in the window (default {d.frames})")
+    p.add_argument("--stride", type=int, default=d.stride, help=f"use every S-th frame (default {d.stride})")
+    p.add_argument("--solver", choices=("p2o", "o2o"), default="p2o")
+    p.add_argument("--no-refine", action="store_true", help="closed form only (no LM)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.set_defaults(func=_run_init)
+
+
+def _run_init(args) -> int:
+    import json
+
+    from .pipeline import init_at
+
+    rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
+                  do_refine=not args.no_refine)
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        for k, v in rep.items():
+            print(f"{k:>12s}: {v}")
+    return 0
+
+
+def _add_vio(sub):
+    p = sub.add_parser("vio", help="initialise and run iSAM2 VIO to the end of the data")
+    p.add_argument("data", nargs="?", default=None, help="EqVIO CSV or EuRoC ASL folder (default: embedded data)")
+    p.add_argument("--config", default=None, help="YAML file mapping onto VioConfig (policy, smoother, gravity)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config field, e.g. --set smoother.pixel_sigma=0.7 (repeatable)")
+    p.add_argument("--out", default="traj.txt", help="TUM trajectory file; a .csv and PNGs go next to it")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_run_vio)
+
+
+def _run_vio(args) -> int:
+    from .demo import run_vio_command
+    return run_vio_command(args.data, out=args.out, config_file=args.config, overrides=args.set,
+                           plots=not args.no_plots, progress=not args.quiet)
 
 
 def _add_experiment(sub):
@@ -46,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="visfm", description="closed-form visual-inertial initialisation")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_demo(sub)
+    _add_init(sub)
+    _add_vio(sub)
     _add_experiment(sub)
     return parser
 

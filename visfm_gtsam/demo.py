@@ -1,18 +1,72 @@
-"""``visfm demo``: the solvers on synthetic windows with ground truth.
+"""``visfm demo`` and ``visfm vio``: the whole chain on recorded data.
 
-Returns an exit code; prints a small table.  (Later stages extend the demo to
-the embedded real data and the whole pipeline.)
+``visfm demo`` = ``visfm vio`` on the embedded EqVIO file (EuRoC V1_01_easy,
+first 30 s, inside the gtsam wheel) with default settings, writing its outputs
+to a folder, followed by a short closed-form check (p2o vs o2o on synthetic
+windows with ground truth).
 """
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
 from .closed_form import NO_GATES, solve_o2o, solve_p2o
-from .metrics import gravity_error_deg, point_errors, velocity_error
+from .errors import InputError
+from .metrics import ate_rmse, gravity_error_deg, point_errors, velocity_error
 from .sim import SimSequence, make_rig, walking_trajectory
 
-__all__ = ["run_demo", "synthetic_table"]
+__all__ = ["run_demo", "run_vio_command", "synthetic_table", "load_vio_config"]
+
+
+def load_vio_config(config_file=None, overrides=()):
+    """VioConfig from an optional YAML file and ``key=value`` overrides."""
+    from .pipeline import VioConfig
+
+    cfg = VioConfig()
+    if config_file is None and not overrides:
+        return cfg
+    from .config import apply_overrides, from_mapping, load_yaml
+    if config_file is not None:
+        cfg = from_mapping(VioConfig, load_yaml(Path(config_file)), where=str(config_file))
+    if overrides:
+        cfg = apply_overrides(cfg, list(overrides))
+    return cfg
+
+
+def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
+                    recording=None, print_fn=print) -> int:
+    """``visfm vio``: load, run, write outputs, print a summary; returns the exit code."""
+    from .io import load_recording
+    from .pipeline import run_vio
+    from .report import summary_lines, write_run
+
+    cfg = load_vio_config(config_file, overrides)
+    rec = load_recording(data) if recording is None else recording
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        def bar(it):
+            return tqdm(it, total=len(rec.frames), unit="frame", file=sys.stderr, leave=False,
+                        desc=f"vio {rec.name}")
+    run = run_vio(rec.imu, rec.rig, rec.frames, cfg, progress=bar)
+    paths = write_run(run, Path(out), rec.t0_abs, plots=plots)
+    print_fn(f"{rec.name}: {rec.duration:.1f} s, {len(rec.frames)} frames, {len(rec.rig)} camera(s), "
+             f"IMU {len(rec.imu)} samples")
+    for line in summary_lines(run):
+        print_fn(line)
+    if rec.truth is not None and run.estimates:
+        t = np.array([e.t for e in run.estimates])
+        p = np.array([e.p_w for e in run.estimates])
+        ok = (t >= rec.truth.t_start) & (t <= rec.truth.t_end)
+        if ok.sum() > 2:
+            print_fn(f"ATE against the ground truth (yaw + translation alignment): "
+                     f"{ate_rmse(p[ok], rec.truth.at(t[ok]).p_w):.3f} m")
+    print_fn("outputs: " + ", ".join(str(v) for v in paths.values()))
+    return 0 if run.init.policy is not None else 1
 
 
 def synthetic_table(seed: int = 0, n_windows: int = 20, sigma_px: float = 0.3) -> list[dict]:
@@ -34,13 +88,20 @@ def synthetic_table(seed: int = 0, n_windows: int = 20, sigma_px: float = 0.3) -
     return rows
 
 
-def run_demo(seed: int = 0) -> int:
-    rows = synthetic_table(seed)
-    print("synthetic stereo windows: 5 frames, N_f = 3, sigma_u = 0.3 px, IMU 800 Hz (mean over windows)")
+def run_demo(out="visfm_demo", plots: bool = True, progress: bool = True) -> int:
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError("--out", "a folder", f"{str(out)!r} is a file")
+    print("== visfm demo: closed form -> LM -> iSAM2 on the embedded EuRoC V1_01 data ==")
+    code = run_vio_command(None, out=out / "traj.txt", plots=plots, progress=progress)
+    print()
+    print("== closed-form check: p2o vs o2o on 20 synthetic stereo windows "
+          "(5 frames, N_f = 3, sigma_u = 0.3 px, 800 Hz IMU; means) ==")
+    rows = synthetic_table(0)
     print(f"{'solver':8s} {'velocity %':>11s} {'gravity deg':>12s} {'points %':>9s} {'ms/solve':>9s}")
     for name in ("p2o", "o2o"):
         sel = [r for r in rows if r["solver"] == name]
         print(f"{name:8s} {100 * np.mean([r['v_err'] for r in sel]):11.3f} "
               f"{np.mean([r['g_err'] for r in sel]):12.4f} {100 * np.mean([r['p_err'] for r in sel]):9.3f} "
               f"{np.median([r['ms'] for r in sel]):9.3f}")
-    return 0
+    return code

@@ -36,7 +36,7 @@ from .graph.refine import RefineConfig, refine
 from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother
 from .types import ImuData, Rig, Window, observations_from_frames
 
-__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window",
+__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window", "InitDefaults", "init_at",
            "InitOutcome", "initialise_window"]
 
 
@@ -51,8 +51,8 @@ class InitPolicyConfig:
     estimate_gyro_bias: bool = True
     acc_bias: bool = False
     gates: QualityGates = field(default_factory=QualityGates)
-    refine: RefineConfig = field(default_factory=lambda: RefineConfig(max_iterations=15, relative_tol=1e-6,
-                                                                      absolute_tol=1e-6))
+    refine: RefineConfig = field(default_factory=lambda: RefineConfig(max_iterations=20, relative_tol=1e-6,
+                                                                      absolute_tol=1e-6, state_tol=1e-4))
     static_init: bool = True
     static_window: float = 0.5
     static_acc_std: float = 0.08
@@ -317,3 +317,56 @@ def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(
     kfs = pipe.smoother.keyframe_states() if pipe.smoother is not None else None
     return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
                   data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats, keyframes=kfs)
+
+
+@dataclass(frozen=True)
+class InitDefaults:
+    """Recommended window for ``visfm init`` on real 20 Hz data (see README, "Real data"):
+    15 frames every 3rd frame, i.e. 2.1 s."""
+
+    frames: int = 15
+    stride: int = 3
+
+
+def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int = InitDefaults.stride,
+            solver: str = "p2o", do_refine: bool = True, recording=None) -> dict:
+    """``visfm init``: initialise on the window starting at the first frame at or after t0.
+
+    Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu,
+    g0_imu, acc_bias, gyro_bias, iterations, solver; plus details).
+    """
+    from .io import load_recording
+
+    for name, v in (("frames", frames), ("stride", stride)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < (3 if name == "frames" else 1):
+            raise InputError(f"--{name}", "an integer >= 3" if name == "frames" else "a positive integer", repr(v))
+    rec = load_recording(data) if recording is None else recording
+    t0 = finite_scalar("--t0", t0)
+    if t0 < 0:
+        raise InputError("--t0", "seconds from the start of the data (>= 0)", repr(t0))
+    i0 = rec.frame_index_at(t0)
+    last = i0 + (frames - 1) * stride
+    if last >= len(rec.frames):
+        raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
+                         f"(last start {rec.frames[len(rec.frames) - 1 - (frames - 1) * stride].t:.2f} s)",
+                         f"{t0!r}")
+    window = frames_window(rec.imu, rec.rig, rec.frames[i0:last + 1], stride)
+    if window is None:
+        raise InputError("--t0", "a window with feature tracks", f"no track in the window at {t0!r}")
+    out = initialise_window(window, solver=solver, do_refine=do_refine,
+                            refine_config=InitPolicyConfig().refine)
+    cf = out.closed_form
+
+    def vec(x):
+        return [float(v) for v in np.asarray(x)]
+
+    return {
+        "t0": float(window.t0), "t0_abs": float(window.t0 + rec.t0_abs), "status": out.status, "reason": out.reason,
+        "v0_imu": vec(out.v0), "g0_imu": vec(out.g0), "acc_bias": vec(out.acc_bias), "gyro_bias": vec(out.gyro_bias),
+        "iterations": out.iterations, "solver": solver, "refined": out.refine is not None,
+        "frames": frames, "stride": stride, "window_s": float(window.t_end - window.t0),
+        "n_observations": len(window.obs), "n_points": int(cf.diagnostics.n_points),
+        "elapsed_ms": out.elapsed * 1e3,
+        "closed_form": {"status": str(cf.status), "reason": cf.reason, "v0_imu": vec(cf.v0), "g0_imu": vec(cf.g0),
+                        "cond": float(cf.diagnostics.cond), "parallax_deg": float(cf.diagnostics.parallax_deg)},
+    }

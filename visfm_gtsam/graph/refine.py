@@ -33,7 +33,13 @@ __all__ = ["RefineConfig", "IterationRecord", "RefineResult", "refine", "read_st
 
 @dataclass(frozen=True)
 class RefineConfig:
-    """LM settings.  Tolerances as in the paper (1e-9); lambda_initial is gtsam's default."""
+    """LM settings.  Tolerances as in the paper (1e-9); lambda_initial is gtsam's default.
+
+    state_tol: also declare convergence when one iteration changes v0 by less
+    than state_tol m/s, the gravity direction by less than state_tol rad and the
+    biases by less than state_tol (their units) -- the initial state has
+    settled even if far, weakly constrained landmarks keep creeping (None: off).
+    """
 
     graph: GraphConfig = field(default_factory=GraphConfig)
     max_iterations: int = 30
@@ -41,6 +47,7 @@ class RefineConfig:
     absolute_tol: float = 1e-9
     lambda_initial: float = 1e-5
     compute_marginals: bool = True
+    state_tol: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.graph, GraphConfig):
@@ -50,6 +57,7 @@ class RefineConfig:
             raise InputError("refine.max_iterations", "a non-negative integer", repr(self.max_iterations))
         for name in ("relative_tol", "absolute_tol", "lambda_initial"):
             finite_scalar(f"refine.{name}", getattr(self, name), positive=True)
+        finite_scalar("refine.state_tol", self.state_tol, positive=True, allow_none=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,6 +167,15 @@ def _marginals(graph, values, K):
         return [nan6, nan3, nan6] * 2, f"marginals failed: {str(exc).splitlines()[0]}"
 
 
+def _settled(trace, tol) -> bool:
+    if tol is None or len(trace) < 2:
+        return False
+    a, b = trace[-2], trace[-1]
+    dg = float(np.arccos(np.clip(a.g0 @ b.g0 / (np.linalg.norm(a.g0) * np.linalg.norm(b.g0)), -1.0, 1.0)))
+    return bool(np.linalg.norm(a.v0 - b.v0) < tol and dg < tol and np.linalg.norm(a.acc_bias - b.acc_bias) < tol
+                and np.linalg.norm(a.gyro_bias - b.gyro_bias) < tol)
+
+
 def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = RefineConfig(), truth=None) -> RefineResult:
     """Refine a closed-form seed with Levenberg-Marquardt on the window's factor graph.
 
@@ -191,7 +208,7 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
             e_after = opt.error()
             values = gtsam.Values(opt.values())
             trace.append(_record(it, e_after, opt.lambda_(), time.perf_counter() - t_opt, values, wg, truth))
-            if gtsam.checkConvergence(params, e_before, e_after):
+            if gtsam.checkConvergence(params, e_before, e_after) or _settled(trace, config.state_tol):
                 converged = True
                 break
         if not converged and config.max_iterations > 0:

@@ -45,7 +45,7 @@ from ..errors import InputError
 from ..types import Camera, ImuData, Rig, Window, observations_from_pixels
 from .scene import distort
 
-__all__ = ["EurocWindowTruth", "EurocTrackWindow", "euroc_window", "euroc_frame_times"]
+__all__ = ["EurocWindowTruth", "EurocTrackWindow", "euroc_window", "euroc_frame_times", "euroc_stream"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -245,3 +245,77 @@ def euroc_window(data, t0: float, n_frames: int = 20, *, rng: np.random.Generato
         point_ids=seen, points=(P_w[seen] - p0) @ R0, points_w=P_w[seen], frame_times=ft,
         R_frames=np.einsum("ji,njk->nik", R0, R_wb), p_frames=(p_wb - p0) @ R0, v_frames=states.v_w @ R0)
     return EurocTrackWindow(window, truth)
+
+
+def euroc_stream(data, *, rng: np.random.Generator, sigma_px: float = 0.5, n_landmarks: int = 3000,
+                 max_features: int = 80, margin: float = 3.0, clearance: float = 0.8, max_range: float = 10.0,
+                 near: float = 0.2, margin_px: float = 2.0) -> list:
+    """Frames of synthetic tracks over a whole EuRoC recording (for ``visfm vio`` on an ASL folder).
+
+    A static room-like scene: ``n_landmarks`` points uniform in the box that
+    encloses the ground-truth path grown by ``margin`` m, none closer than
+    ``clearance`` m to the path.  Each frame (the cameras' image times when
+    listed, else the camera rate over the ground-truth span) observes, in every
+    camera, the points in front (``near`` .. ``max_range`` m) and inside the
+    image (real intrinsics and distortion); at most ``max_features`` of them
+    per frame, chosen by a fixed per-point priority so tracks persist.  Pixel
+    noise ``sigma_px``; pixels become normalized coordinates through
+    :func:`observations_from_pixels`.  Returns a list of :class:`Frame`.
+    """
+    from ..io.euroc import EurocData
+    from ..types import Frame
+
+    if not isinstance(data, EurocData):
+        raise InputError("data", "an EurocData (visfm_gtsam.io.read_euroc)", type(data).__name__)
+    gt = data.ground_truth
+    if gt is None or data.rig is None:
+        raise InputError("data", "ground truth and a camera calibration", "missing")
+    sigma_px = finite_scalar("sigma_px", sigma_px, nonneg=True)
+    rig = data.rig
+    times = data.camera_times[0] if data.camera_times and data.camera_times[0] is not None else None
+    t_lo, t_hi = max(gt.t_start, float(data.imu.t[0])), min(gt.t_end, float(data.imu.t[-1]))
+    if times is None:
+        rate = data.camera_rates[0] if data.camera_rates else 20.0
+        times = np.arange(np.ceil(t_lo * rate), np.floor(t_hi * rate) + 1) / rate
+    times = np.asarray(times, float)
+    times = times[(times >= t_lo) & (times <= t_hi)]
+    path = gt.at(np.linspace(t_lo, t_hi, 200)).p_w
+    lo, hi = path.min(axis=0) - margin, path.max(axis=0) + margin
+    cand = rng.uniform(lo, hi, (3 * n_landmarks, 3))
+    d = np.min(np.linalg.norm(cand[:, None, :] - path[None, :, :], axis=2), axis=1)
+    P_w = cand[d > clearance][:n_landmarks]
+    priority = rng.permutation(P_w.shape[0])
+    r_max = [_border_radius(c) * 1.02 for c in rig.cameras]
+    states = gt.at(times)
+    frames = []
+    for fi, f in enumerate(times):
+        vis_all = []
+        for ci, cam in enumerate(rig.cameras):
+            uv, z, r = _project(cam, states.R_w[fi], states.p_w[fi], P_w)
+            vis = ((z > near) & (z < max_range) & (r <= r_max[ci]) & (uv[:, 0] >= margin_px)
+                   & (uv[:, 1] >= margin_px) & (uv[:, 0] <= cam.width - 1 - margin_px)
+                   & (uv[:, 1] <= cam.height - 1 - margin_px))
+            vis_all.append((uv, vis))
+        first = np.flatnonzero(vis_all[0][1])
+        keep = first[np.argsort(priority[first])][:max_features]
+        cams, pids, uvs = [], [], []
+        for ci, (uv, vis) in enumerate(vis_all):
+            sel = keep[vis[keep]]
+            cams.append(np.full(sel.size, ci))
+            pids.append(sel)
+            uvs.append(uv[sel])
+        cam_a = np.concatenate(cams).astype(np.int64)
+        pid = np.concatenate(pids)
+        uvm = np.concatenate(uvs)
+        if sigma_px > 0:
+            uvm = uvm + rng.normal(0.0, sigma_px, uvm.shape)
+            for ci, cam in enumerate(rig.cameras):
+                m = cam_a == ci
+                uvm[m, 0] = np.clip(uvm[m, 0], 0, cam.width - 1)
+                uvm[m, 1] = np.clip(uvm[m, 1], 0, cam.height - 1)
+        if pid.size == 0:
+            frames.append(Frame(float(f), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))))
+            continue
+        obs = observations_from_pixels(rig, np.full(pid.size, f), cam_a, pid, uvm)
+        frames.append(Frame(float(f), obs.cam, obs.point_id, obs.xy, obs.t))
+    return frames

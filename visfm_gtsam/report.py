@@ -1,0 +1,128 @@
+"""Outputs of a VIO run: TUM trajectory, per-frame CSV, PNG plots, a text summary.
+
+Explicit writer functions called by the CLI (the library objects never plot).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from .io.tum import write_tum
+from .pipeline import VioRun
+
+__all__ = ["write_run", "summary_lines", "CSV_COLUMNS"]
+
+CSV_COLUMNS = ("t_abs", "t", "px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "baz", "bgx", "bgy", "bgz",
+               "update_ms", "keyframe")
+
+
+def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict:
+    """Write ``out`` (TUM), ``<stem>.csv`` and ``<stem>_*.png`` next to it; returns the paths."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    est = run.estimates
+    paths = {"tum": out, "csv": out.with_suffix(".csv")}
+    if not est:
+        out.write_text("")
+        with open(paths["csv"], "w", newline="") as fh:
+            csv.writer(fh).writerow(CSV_COLUMNS)
+        return paths
+    t = np.array([e.t for e in est])
+    p = np.array([e.p_w for e in est])
+    v = np.array([e.v_w for e in est])
+    R = np.array([e.R_wb for e in est])
+    ba = np.array([e.acc_bias for e in est])
+    bg = np.array([e.gyro_bias for e in est])
+    write_tum(out, t + t0_abs, p, R)
+    with open(paths["csv"], "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(CSV_COLUMNS)
+        for i, e in enumerate(est):
+            w.writerow([repr(float(t[i] + t0_abs)), repr(float(t[i]))] + [repr(float(x)) for x in p[i]]
+                       + [repr(float(x)) for x in v[i]] + [repr(float(x)) for x in ba[i]]
+                       + [repr(float(x)) for x in bg[i]] + [f"{e.update_time * 1e3:.4f}", int(e.keyframe)])
+    if plots:
+        paths.update(_plots(out, t, p, v, ba, bg, run))
+    return paths
+
+
+def _plots(out: Path, t, p, v, ba, bg, run: VioRun) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stem = out.with_suffix("")
+    paths = {}
+    fig, ax = plt.subplots(figsize=(5.5, 5))
+    ax.plot(p[:, 0], p[:, 1], lw=1.2, label="estimate")
+    kf = np.array([e.keyframe for e in run.estimates])
+    ax.plot(p[kf, 0], p[kf, 1], ".", ms=3, label="keyframes")
+    ax.plot(p[0, 0], p[0, 1], "go", label="start")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"top-down trajectory ({run.init.policy} init at {run.init.t:.2f} s)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    paths["topdown_png"] = Path(f"{stem}_topdown.png")
+    fig.tight_layout()
+    fig.savefig(paths["topdown_png"], dpi=110)
+    plt.close(fig)
+    fig, axs = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    for i, lab in enumerate("xyz"):
+        axs[0].plot(t, v[:, i], lw=1, label=f"v{lab}")
+        axs[1].plot(t, ba[:, i], lw=1, label=f"b_a{lab}")
+        axs[2].plot(t, bg[:, i], lw=1, label=f"b_g{lab}")
+    axs[0].set_ylabel("velocity [m/s]")
+    axs[1].set_ylabel("acc bias [m/s^2]")
+    axs[2].set_ylabel("gyro bias [rad/s]")
+    axs[2].set_xlabel("time from data start [s]")
+    for a in axs:
+        a.legend(loc="upper right", fontsize=7, ncol=3)
+        a.grid(alpha=0.3)
+    paths["states_png"] = Path(f"{stem}_velocity_bias.png")
+    fig.tight_layout()
+    fig.savefig(paths["states_png"], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+def summary_lines(run: VioRun) -> list[str]:
+    """Human-readable summary of a run."""
+    lines = []
+    ini = run.init
+    if ini.policy is None:
+        lines.append(f"never initialised: {ini.attempts} closed-form attempts, last failure: "
+                     f"{ini.failures[-1][1] + ': ' + ini.failures[-1][2] if ini.failures else 'none'}")
+        return lines
+    how = {"static": "static initialisation (gravity from the mean specific force, zero velocity)",
+           "closed_form": "closed form (p2o + gyro bias) refined by LM"}[ini.policy]
+    lines.append(f"initialised at t = {ini.t:.2f} s by {how}, after {ini.attempts} closed-form attempt(s) "
+                 f"({ini.elapsed * 1e3:.0f} ms spent initialising)")
+    est = run.estimates
+    ut = run.update_times() * 1e3
+    n_kf = sum(e.keyframe for e in est)
+    lines.append(f"frames processed: {len(est)} after initialisation ({n_kf} keyframes); "
+                 f"{run.data_duration:.1f} s of data in {run.wall_time:.2f} s = {run.real_time_factor:.1f}x real time")
+    if ut.size:
+        kfu = np.array([e.update_time for e in est if e.keyframe]) * 1e3
+        lines.append(f"update time per frame: median {np.median(ut):.2f} ms, p95 {np.percentile(ut, 95):.2f} ms, "
+                     f"max {ut.max():.1f} ms (keyframes: median {np.median(kfu) if kfu.size else 0:.1f} ms)")
+        p = np.array([e.p_w for e in est])
+        length = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
+        ext = np.ptp(p, axis=0)
+        speed = np.linalg.norm(np.array([e.v_w for e in est]), axis=1)
+        lines.append(f"trajectory: {length:.1f} m long, extent {ext[0]:.2f} x {ext[1]:.2f} x {ext[2]:.2f} m, "
+                     f"speed median {np.median(speed):.2f} m/s (max {speed.max():.2f})")
+        last = est[-1]
+        lines.append(f"final biases: acc {np.round(last.acc_bias, 3).tolist()} m/s^2, "
+                     f"gyro {np.round(last.gyro_bias, 4).tolist()} rad/s")
+    st = run.stats
+    if st:
+        lines.append(f"landmarks added {st.get('landmarks_added', 0)}, observations rejected "
+                     f"{st.get('observations_rejected', 0)}, smoother resets {st.get('resets', 0)}")
+    return lines
