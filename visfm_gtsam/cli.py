@@ -8,6 +8,7 @@ no traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .errors import InputError, VisfmError
@@ -112,6 +113,12 @@ def main(argv=None) -> int:
         return _fail(str(exc))
     except KeyboardInterrupt:  # pragma: no cover
         return 130
+    except BrokenPipeError:  # output piped into e.g. head
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:  # pragma: no cover
+            pass
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -36,7 +36,7 @@ from .graph.refine import RefineConfig, refine
 from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother
 from .types import ImuData, Rig, Window, observations_from_frames
 
-__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window", "InitDefaults", "init_at",
+__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window", "InitDefaults", "init_at", "smooth_frames",
            "InitOutcome", "initialise_window"]
 
 
@@ -102,6 +102,7 @@ class VioRun:
     data_duration: float       # s of data processed
     stats: dict
     keyframes: dict | None = None  # smoothed keyframe states at the end (VioSmoother.keyframe_states)
+    smoothed: dict | None = None   # the final estimate at every frame of ``estimates`` (smooth_frames)
 
     @property
     def real_time_factor(self) -> float:
@@ -315,8 +316,12 @@ def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(
     last_t = min(frames[-1].t, imu.t[-1]) if frames else 0.0
     stats = dict(pipe.smoother.stats) if pipe.smoother is not None else {}
     kfs = pipe.smoother.keyframe_states() if pipe.smoother is not None else None
+    smoothed = None
+    if kfs is not None and estimates:
+        smoothed = smooth_frames(kfs, imu, [e.t for e in estimates], config.gravity)
     return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
-                  data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats, keyframes=kfs)
+                  data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats, keyframes=kfs,
+                  smoothed=smoothed)
 
 
 @dataclass(frozen=True)
@@ -370,3 +375,64 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
         "closed_form": {"status": str(cf.status), "reason": cf.reason, "v0_imu": vec(cf.v0), "g0_imu": vec(cf.g0),
                         "cond": float(cf.diagnostics.cond), "parallax_deg": float(cf.diagnostics.parallax_deg)},
     }
+
+
+def smooth_frames(keyframes: dict, imu: ImuData, times, gravity: float = 9.81) -> dict:
+    """The smoother's final estimate at arbitrary times (e.g. every frame).
+
+    Between keyframes k and k+1 the state is the IMU propagation from the
+    smoothed keyframe k (its bias, second-order kinematics), with the mismatch
+    found at keyframe k+1 spread linearly over the interval (position, velocity,
+    and rotation through the tangent space), so the curve passes through every
+    smoothed keyframe.  Times after the last keyframe are propagated from it
+    (no correction); times before the first are clipped to it.
+    Returns t (n,), R_wb (n,3,3), p_w (n,3), v_w (n,3), acc_bias, gyro_bias (n,3).
+    """
+    from .kinematics import ImuKinematics
+    from .lie import so3_exp, so3_log
+
+    kt = keyframes["t"]
+    times = np.maximum(np.asarray(times, dtype=float), kt[0])
+    n = times.shape[0]
+    R = np.empty((n, 3, 3))
+    p = np.empty((n, 3))
+    v = np.empty((n, 3))
+    ba = np.empty((n, 3))
+    bg = np.empty((n, 3))
+    seg = np.clip(np.searchsorted(kt, times, side="right") - 1, 0, kt.shape[0] - 1)
+    g_w = np.array([0.0, 0.0, -gravity])
+    for k in np.unique(seg):
+        m = seg == k
+        Rk, pk, vk = keyframes["R_wb"][k], keyframes["p_w"][k], keyframes["v_w"][k]
+        bak, bgk = keyframes["acc_bias"][k], keyframes["gyro_bias"][k]
+        ba[m], bg[m] = bak, bgk
+        last = k == kt.shape[0] - 1
+        t_a = float(kt[k])
+        t_b = float(times[m].max()) if last else float(kt[k + 1])
+        if t_b <= t_a:
+            R[m], p[m], v[m] = Rk, pk, vk
+            continue
+        q = np.append(times[m], t_b)
+        kin = ImuKinematics(imu, t_a, t_b, gyro_bias=bgk)
+        terms = kin.at(q)
+        Vy, VR = kin.velocity_terms(q)
+        d = terms.dt
+        v_b = Rk.T @ vk
+        g_b = Rk.T @ g_w
+        p_b = d[:, None] * v_b + 0.5 * (d * d)[:, None] * g_b + terms.S - terms.B @ bak
+        vel_b = v_b + d[:, None] * g_b + Vy - VR @ bak
+        Rw = Rk @ terms.R
+        pw = pk + p_b @ Rk.T
+        vw = vel_b @ Rk.T
+        if last:
+            R[m], p[m], v[m] = Rw[:-1], pw[:-1], vw[:-1]
+            continue
+        # mismatch at the next keyframe, spread linearly
+        a = (d[:-1] / (t_b - t_a))[:, None]
+        dp = keyframes["p_w"][k + 1] - pw[-1]
+        dv = keyframes["v_w"][k + 1] - vw[-1]
+        dphi = so3_log(Rw[-1].T @ keyframes["R_wb"][k + 1])
+        R[m] = Rw[:-1] @ so3_exp(a * dphi)
+        p[m] = pw[:-1] + a * dp
+        v[m] = vw[:-1] + a * dv
+    return {"t": times, "R_wb": R, "p_w": p, "v_w": v, "acc_bias": ba, "gyro_bias": bg}

@@ -20,13 +20,22 @@ CSV_COLUMNS = ("t_abs", "t", "px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "
 
 
 def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict:
-    """Write ``out`` (TUM), ``<stem>.csv`` and ``<stem>_*.png`` next to it; returns the paths."""
+    """Write the outputs of a run; returns their paths.
+
+    * ``out`` (TUM, dataset clock): the smoother's final estimate at every
+      processed frame (:func:`visfm_gtsam.pipeline.smooth_frames`);
+    * ``<stem>_online.txt`` (TUM): what the smoother knew when each frame arrived;
+    * ``<stem>.csv``: the online per-frame estimate with velocity, biases and
+      update time (columns :data:`CSV_COLUMNS`);
+    * ``<stem>_topdown.png``, ``<stem>_velocity_bias.png``.
+    """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     est = run.estimates
-    paths = {"tum": out, "csv": out.with_suffix(".csv")}
+    paths = {"tum": out, "tum_online": Path(f"{out.with_suffix('')}_online.txt"), "csv": out.with_suffix(".csv")}
     if not est:
         out.write_text("")
+        paths["tum_online"].write_text("")
         with open(paths["csv"], "w", newline="") as fh:
             csv.writer(fh).writerow(CSV_COLUMNS)
         return paths
@@ -36,7 +45,12 @@ def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict
     R = np.array([e.R_wb for e in est])
     ba = np.array([e.acc_bias for e in est])
     bg = np.array([e.gyro_bias for e in est])
-    write_tum(out, t + t0_abs, p, R)
+    write_tum(paths["tum_online"], t + t0_abs, p, R)
+    sm = run.smoothed
+    if sm is not None:
+        write_tum(out, sm["t"] + t0_abs, sm["p_w"], sm["R_wb"])
+    else:
+        write_tum(out, t + t0_abs, p, R)
     with open(paths["csv"], "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
@@ -45,11 +59,14 @@ def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict
                        + [repr(float(x)) for x in v[i]] + [repr(float(x)) for x in ba[i]]
                        + [repr(float(x)) for x in bg[i]] + [f"{e.update_time * 1e3:.4f}", int(e.keyframe)])
     if plots:
-        paths.update(_plots(out, t, p, v, ba, bg, run))
+        if sm is not None:
+            paths.update(_plots(out, t, sm["p_w"], sm["v_w"], sm["acc_bias"], sm["gyro_bias"], run, p))
+        else:
+            paths.update(_plots(out, t, p, v, ba, bg, run, None))
     return paths
 
 
-def _plots(out: Path, t, p, v, ba, bg, run: VioRun) -> dict:
+def _plots(out: Path, t, p, v, ba, bg, run: VioRun, p_online) -> dict:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -58,7 +75,9 @@ def _plots(out: Path, t, p, v, ba, bg, run: VioRun) -> dict:
     stem = out.with_suffix("")
     paths = {}
     fig, ax = plt.subplots(figsize=(5.5, 5))
-    ax.plot(p[:, 0], p[:, 1], lw=1.2, label="estimate")
+    if p_online is not None:
+        ax.plot(p_online[:, 0], p_online[:, 1], lw=0.6, color="0.6", label="online (as frames arrived)")
+    ax.plot(p[:, 0], p[:, 1], lw=1.2, label="final (smoothed)")
     kf = np.array([e.keyframe for e in run.estimates])
     ax.plot(p[kf, 0], p[kf, 1], ".", ms=3, label="keyframes")
     ax.plot(p[0, 0], p[0, 1], "go", label="start")
@@ -112,11 +131,12 @@ def summary_lines(run: VioRun) -> list[str]:
         kfu = np.array([e.update_time for e in est if e.keyframe]) * 1e3
         lines.append(f"update time per frame: median {np.median(ut):.2f} ms, p95 {np.percentile(ut, 95):.2f} ms, "
                      f"max {ut.max():.1f} ms (keyframes: median {np.median(kfu) if kfu.size else 0:.1f} ms)")
-        p = np.array([e.p_w for e in est])
+        sm = run.smoothed
+        p = sm["p_w"] if sm is not None else np.array([e.p_w for e in est])
         length = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
         ext = np.ptp(p, axis=0)
-        speed = np.linalg.norm(np.array([e.v_w for e in est]), axis=1)
-        lines.append(f"trajectory: {length:.1f} m long, extent {ext[0]:.2f} x {ext[1]:.2f} x {ext[2]:.2f} m, "
+        speed = np.linalg.norm(sm["v_w"] if sm is not None else np.array([e.v_w for e in est]), axis=1)
+        lines.append(f"trajectory (final estimate): {length:.1f} m long, extent {ext[0]:.2f} x {ext[1]:.2f} x {ext[2]:.2f} m, "
                      f"speed median {np.median(speed):.2f} m/s (max {speed.max():.2f})")
         last = est[-1]
         lines.append(f"final biases: acc {np.round(last.acc_bias, 3).tolist()} m/s^2, "
