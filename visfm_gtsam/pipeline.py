@@ -51,8 +51,9 @@ class InitPolicyConfig:
     estimate_gyro_bias: bool = True
     acc_bias: bool = False
     gates: QualityGates = field(default_factory=QualityGates)
-    refine: RefineConfig = field(default_factory=lambda: RefineConfig(max_iterations=20, relative_tol=1e-6,
-                                                                      absolute_tol=1e-6, state_tol=1e-4))
+    refine: RefineConfig = field(default_factory=lambda: RefineConfig(
+        graph=GraphConfig(min_track_length=3, min_parallax_deg=1.0), max_iterations=20, relative_tol=1e-6,
+        absolute_tol=1e-6, state_tol=1e-3))
     static_init: bool = True
     static_window: float = 0.5
     static_acc_std: float = 0.08
@@ -167,7 +168,7 @@ def initialise_window(window: Window, *, solver: str = "p2o", estimate_gyro: boo
     state = (seed.v0, seed.g0, seed.acc_bias, seed.gyro_bias)
     status, reason, ok, iters = str(seed.status), seed.reason, seed.ok, 0
     if seed.ok and do_refine:
-        rr = refine(window, seed, refine_config or RefineConfig())
+        rr = refine(window, seed, refine_config or InitPolicyConfig().refine)
         iters = rr.iterations
         state = (rr.v0, rr.g0, rr.acc_bias, rr.gyro_bias)
         ok, status, reason = rr.ok, str(rr.status), rr.reason  # rr.ok implies converged
@@ -317,8 +318,8 @@ def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(
     stats = dict(pipe.smoother.stats) if pipe.smoother is not None else {}
     kfs = pipe.smoother.keyframe_states() if pipe.smoother is not None else None
     smoothed = None
-    if kfs is not None and estimates:
-        smoothed = smooth_frames(kfs, imu, [e.t for e in estimates], config.gravity)
+    if kfs is not None and estimates and kfs["t"].size:
+        smoothed = _final_estimate(kfs, imu, estimates, config.gravity)
     return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
                   data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats, keyframes=kfs,
                   smoothed=smoothed)
@@ -375,6 +376,22 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
         "closed_form": {"status": str(cf.status), "reason": cf.reason, "v0_imu": vec(cf.v0), "g0_imu": vec(cf.g0),
                         "cond": float(cf.diagnostics.cond), "parallax_deg": float(cf.diagnostics.parallax_deg)},
     }
+
+
+def _final_estimate(kfs, imu, estimates, gravity) -> dict:
+    """smooth_frames at every estimate's time; frames before the first smoothed keyframe (only after a
+    smoother reset) keep their online estimate."""
+    t = np.array([e.t for e in estimates])
+    late = t >= kfs["t"][0]
+    out = smooth_frames(kfs, imu, t[late], gravity)
+    if np.all(late):
+        return out
+    early = [e for e, l in zip(estimates, late) if not l]
+    full = {"t": t}
+    for key, attr in (("R_wb", "R_wb"), ("p_w", "p_w"), ("v_w", "v_w"), ("acc_bias", "acc_bias"),
+                      ("gyro_bias", "gyro_bias")):
+        full[key] = np.concatenate([np.array([getattr(e, attr) for e in early]), out[key]])
+    return full
 
 
 def smooth_frames(keyframes: dict, imu: ImuData, times, gravity: float = 9.81) -> dict:

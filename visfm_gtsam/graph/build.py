@@ -34,7 +34,9 @@ Layout, in the vocabulary a GTSAM user expects (``gtsam.symbol_shorthand``):
   tilt axes, so roll/pitch -- i.e. the gravity direction -- move with the data;
   |g| is fixed by the nav frame.  Bias prior on B(0) (a held bias gets a
   ``hold_sigma`` prior).
-* Landmarks are only added with >= ``min_track_length`` observations, a finite
+* Landmarks are only added with >= ``min_track_length`` observations, a ray
+  parallax (largest angle between a ray and the landmark's mean ray, doubled,
+  seed rotations) >= ``min_parallax_deg``, a finite
   seed position and positive seed depths in every view (gtsam's projection
   factor silently returns zero Jacobians behind the camera).
 """
@@ -99,10 +101,12 @@ class GraphConfig:
     gauge_yaw_sigma: float = 1e-4
     tilt_sigma: float = 1.0
     min_track_length: int = 2
+    min_parallax_deg: float = 0.0
     default_focal: float = 460.0
     include: np.ndarray | None = None
 
     def __post_init__(self):
+        finite_scalar("graph.min_parallax_deg", self.min_parallax_deg, nonneg=True)
         for name in ("pixel_sigma", "gyro_bias_sigma", "acc_bias_sigma", "hold_sigma", "gauge_position_sigma",
                      "gauge_yaw_sigma", "tilt_sigma", "default_focal"):
             finite_scalar(f"graph.{name}", getattr(self, name), positive=True)
@@ -189,6 +193,22 @@ def _seed_states(window: Window, seed: ClosedFormResult, times: np.ndarray):
     return terms.R, p, v, kin
 
 
+def _parallax_ok(obs, R_ob, rig, mask, min_deg) -> np.ndarray:
+    """Per observation: does its landmark's ray spread (over ``mask``) reach ``min_deg``?"""
+    u = np.column_stack([obs.xy, np.ones(len(obs))])
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    q = np.einsum("nij,nj->ni", R_ob @ rig.R_imu_cam[obs.cam], u)
+    ids, inv = np.unique(obs.point_id, return_inverse=True)
+    w = mask.astype(float)
+    mean = np.zeros((ids.size, 3))
+    np.add.at(mean, inv, q * w[:, None])
+    mean /= np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-300)
+    ang = np.arccos(np.clip(np.einsum("ni,ni->n", q, mean[inv]), -1.0, 1.0))
+    spread = np.zeros(ids.size)
+    np.maximum.at(spread, inv[mask], ang[mask])
+    return np.degrees(2.0 * spread[inv]) >= min_deg
+
+
 def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = GraphConfig()) -> WindowGraph:
     """Factor graph and initial values for ``window`` seeded by ``seed`` (see module doc)."""
     if not isinstance(window, Window):
@@ -236,6 +256,8 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
     ids, inv, counts = np.unique(np.where(mask, obs.point_id, np.iinfo(np.int64).min), return_inverse=True,
                                  return_counts=True)
     mask &= counts[inv] >= config.min_track_length
+    if config.min_parallax_deg > 0 and np.any(mask):
+        mask &= _parallax_ok(obs, R_ob, window.rig, mask, config.min_parallax_deg)
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     # states

@@ -52,7 +52,7 @@ class Recording:
         times = np.array([f.t for f in self.frames])
         i = int(np.searchsorted(times, t - 1e-9))
         if i >= len(self.frames):
-            raise InputError("t0", f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
+            raise InputError("--t0", f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
         return i
 
 

@@ -1,0 +1,71 @@
+"""The `visfm` command line: machine-readable contract, outputs, caller errors -> exit 2."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from visfm_gtsam.cli import main
+from visfm_gtsam.io import read_tum
+
+CONTRACT = {"t0", "t0_abs", "status", "reason", "v0_imu", "g0_imu", "acc_bias", "gyro_bias", "iterations", "solver"}
+
+
+def test_init_json_contract(capsys):
+    assert main(["init", "--t0", "12", "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    rep = json.loads(out[-1])
+    assert CONTRACT <= set(rep)
+    assert rep["solver"] == "p2o" and rep["status"] == "ok"
+    assert abs(rep["t0"] - 12.0) < 0.06 and abs(rep["t0_abs"] - (1403715273.2621431 + rep["t0"])) < 1e-6
+    assert abs(np.linalg.norm(rep["g0_imu"]) - 9.81) < 1e-9
+    assert 0.05 < abs(rep["gyro_bias"][2]) < 0.1  # the V1_01 gyroscope bias about z (~0.077 rad/s)
+    assert rep["iterations"] >= 1
+
+
+def test_init_closed_form_only_and_o2o(capsys):
+    assert main(["init", "--t0", "20", "--no-refine", "--solver", "o2o", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["solver"] == "o2o" and rep["iterations"] == 0 and rep["refined"] is False
+
+
+@pytest.mark.parametrize("argv, text", [
+    (["init", "--t0", "100", "--json"], "--t0"),
+    (["init", "--t0", "-1"], "--t0"),
+    (["init", "--t0", "5", "--frames", "2"], "--frames"),
+    (["vio", "/nonexistent/data.csv"], "DATA"),
+])
+def test_caller_errors_exit_2_with_one_line(argv, text, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("visfm: error:") and text in err[0]
+
+
+def test_malformed_file_is_a_one_line_error(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("row_type,t_abs\nimu,1\n")
+    assert main(["init", str(bad), "--t0", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(bad) in err[0]
+
+
+def test_vio_outputs_tum_csv_and_plots(tmp_path, capsys):
+    out = tmp_path / "run" / "traj.txt"
+    assert main(["vio", "--out", str(out), "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "initialised at t =" in text and "real time" in text
+    tum = read_tum(out)
+    assert tum.t.shape[0] > 400 and np.all(np.diff(tum.t) > 0)
+    assert tum.t[0] > 1.4e9  # the dataset's own clock
+    assert np.ptp(tum.p_w, axis=0).max() < 10.0  # a few metres in a room
+    for name in ("traj.csv", "traj_online.txt", "traj_topdown.png", "traj_velocity_bias.png"):
+        assert (out.parent / name).stat().st_size > 0
+    header = (out.parent / "traj.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["t_abs", "t", "px", "py", "pz"] and "update_ms" in header
+
+
+def test_console_script_runs_and_help():
+    r = subprocess.run([sys.executable, "-m", "visfm_gtsam.cli", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "demo" in r.stdout and "init" in r.stdout and "vio" in r.stdout
