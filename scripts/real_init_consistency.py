@@ -7,6 +7,10 @@ compared with the smoothed iSAM2 estimate at t0 of a full `visfm vio` run over
 the same data.  This measures agreement with a much longer-baseline estimate,
 not absolute accuracy (both use the same tracks and IMU).
 
+The last rows pass the accelerometer bias as known (``visfm init --acc-bias``),
+here the vio run's own final estimate: they isolate how much of the gravity
+difference is the bias that a short window cannot separate from the tilt.
+
 Prints, per setting (frames x stride, solver, refinement), the success rate and
 the median / 90th-percentile velocity difference (m/s) and gravity-direction
 difference (deg) over windows starting at keyframe times in [t_min, t_max].
@@ -22,21 +26,15 @@ import numpy as np
 
 from visfm_gtsam.io import load_recording
 from visfm_gtsam.lie import angle_between
-from visfm_gtsam.pipeline import initialise_window, run_vio
-from visfm_gtsam.types import Window, observations_from_frames
+from visfm_gtsam.pipeline import init_at, run_vio
 
-SETTINGS = [  # frames, stride, solver, refine
-    (10, 2, "p2o", False), (10, 2, "p2o", True),
-    (10, 4, "p2o", False), (10, 4, "p2o", True),
-    (15, 3, "p2o", True), (20, 2, "p2o", True),
-    (10, 4, "o2o", False), (10, 4, "o2o", True),
+SETTINGS = [  # frames, stride, solver, refine, known accelerometer bias
+    (10, 2, "p2o", False, False), (10, 2, "p2o", True, False),
+    (10, 4, "p2o", False, False), (10, 4, "p2o", True, False),
+    (15, 3, "p2o", False, False), (15, 3, "p2o", True, False), (20, 2, "p2o", True, False),
+    (15, 3, "o2o", False, False), (15, 3, "o2o", True, False),
+    (15, 3, "p2o", False, True), (15, 3, "p2o", True, True),
 ]
-
-
-def window_at(rec, i0, frames, stride):
-    fr = rec.frames[i0:i0 + (frames - 1) * stride + 1:stride]
-    obs = observations_from_frames(fr).drop_short_tracks(2)
-    return Window(rec.imu, rec.rig, obs, t0=fr[0].t)
 
 
 def main(argv=None) -> int:
@@ -54,10 +52,13 @@ def main(argv=None) -> int:
     grid = np.arange(args.t_min, args.t_max, args.step)
     picks = sorted({int(np.argmin(np.abs(kf["t"] - t))) for t in grid})
     print()
-    print("| frames | stride | window s | solver | LM | windows | ok % | median dv m/s | p90 dv m/s | "
+    ba_known = kf["acc_bias"][-1]
+    print(f"accelerometer bias at the end of the vio run: {np.round(ba_known, 3).tolist()} m/s^2")
+    print()
+    print("| frames | stride | window s | solver | LM | acc bias | windows | ok % | median dv m/s | p90 dv m/s | "
           "median dg deg | p90 dg deg |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for frames, stride, solver, do_refine in SETTINGS:
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for frames, stride, solver, do_refine, known in SETTINGS:
         dv, dg, n_ok, n = [], [], 0, 0
         for k in picks:
             t0 = float(kf["t"][k])
@@ -65,20 +66,22 @@ def main(argv=None) -> int:
             if i0 + (frames - 1) * stride >= len(rec.frames):
                 continue
             n += 1
-            out = initialise_window(window_at(rec, i0, frames, stride), solver=solver, do_refine=do_refine)
-            if not out.ok:
+            rep = init_at(None, t0, frames=frames, stride=stride, solver=solver, do_refine=do_refine, recording=rec,
+                          known_acc_bias=ba_known if known else None)
+            if rep["status"] != "ok":
                 continue
             n_ok += 1
             R = kf["R_wb"][k]
-            dv.append(float(np.linalg.norm(out.v0 - R.T @ kf["v_w"][k])))
-            dg.append(float(np.degrees(angle_between(out.g0, R.T @ np.array([0.0, 0.0, -1.0])))))
+            dv.append(float(np.linalg.norm(np.array(rep["v0_imu"]) - R.T @ kf["v_w"][k])))
+            dg.append(float(np.degrees(angle_between(np.array(rep["g0_imu"]), R.T @ np.array([0.0, 0.0, -1.0])))))
         span = (frames - 1) * stride / 20.0
+        head = (f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | "
+                f"{'known' if known else 'estimated' if do_refine else '-'} | {n} | {100 * n_ok / max(n, 1):.0f} |")
         if dv:
-            print(f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | {n} | "
-                  f"{100 * n_ok / max(n, 1):.0f} | {np.median(dv):.3f} | {np.percentile(dv, 90):.3f} | "
-                  f"{np.median(dg):.2f} | {np.percentile(dg, 90):.2f} |")
+            print(f"{head} {np.median(dv):.3f} | {np.percentile(dv, 90):.3f} | {np.median(dg):.2f} | "
+                  f"{np.percentile(dg, 90):.2f} |")
         else:
-            print(f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | {n} | 0 | - | - | - | - |")
+            print(f"{head} - | - | - | - |")
     return 0
 
 

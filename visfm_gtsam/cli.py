@@ -39,6 +39,8 @@ def _add_init(sub):
     p.add_argument("--stride", type=int, default=d.stride, help=f"use every S-th frame (default {d.stride})")
     p.add_argument("--solver", choices=("p2o", "o2o"), default="p2o")
     p.add_argument("--no-refine", action="store_true", help="closed form only (no LM)")
+    p.add_argument("--acc-bias", default=None, metavar="BX,BY,BZ",
+                   help="known accelerometer bias, m/s^2, gtsam sign (removed and held; e.g. from a previous vio)")
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.set_defaults(func=_run_init)
 
@@ -48,8 +50,16 @@ def _run_init(args) -> int:
 
     from .pipeline import init_at
 
+    ba = None
+    if args.acc_bias is not None:
+        try:
+            ba = [float(x) for x in args.acc_bias.split(",")]
+        except ValueError:
+            ba = None
+        if ba is None or len(ba) != 3:
+            raise InputError("--acc-bias", "three comma-separated numbers BX,BY,BZ", repr(args.acc_bias))
     rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
-                  do_refine=not args.no_refine)
+                  do_refine=not args.no_refine, known_acc_bias=ba)
     if args.json:
         print(json.dumps(rep))
     else:

@@ -335,9 +335,14 @@ class InitDefaults:
 
 
 def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int = InitDefaults.stride,
-            solver: str = "p2o", do_refine: bool = True, recording=None) -> dict:
+            solver: str = "p2o", do_refine: bool = True, recording=None, known_acc_bias=None) -> dict:
     """``visfm init``: initialise on the window starting at the first frame at or after t0.
 
+    known_acc_bias (3,) m/s^2 (gtsam sign): an accelerometer bias known from
+    elsewhere (a previous run, a calibration); it is removed from the IMU and
+    held in LM.  A 2 s window cannot separate that bias from the tilt (see
+    README, "Real data"), so a known bias is what brings the gravity direction
+    below ~0.5 deg.
     Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu,
     g0_imu, acc_bias, gyro_bias, iterations, solver; plus details).
     """
@@ -356,11 +361,21 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
         raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
                          f"(last start {rec.frames[len(rec.frames) - 1 - (frames - 1) * stride].t:.2f} s)",
                          f"{t0!r}")
-    window = frames_window(rec.imu, rec.rig, rec.frames[i0:last + 1], stride)
+    imu = rec.imu
+    refine_config = InitPolicyConfig().refine
+    ba = None
+    if known_acc_bias is not None:
+        from ._checks import float_array
+        import dataclasses
+
+        ba = float_array("--acc-bias", known_acc_bias, (3,))
+        imu = ImuData(imu.t, imu.gyro, imu.acc - ba)
+        refine_config = dataclasses.replace(refine_config, graph=dataclasses.replace(refine_config.graph,
+                                                                                     estimate_acc_bias=False))
+    window = frames_window(imu, rec.rig, rec.frames[i0:last + 1], stride)
     if window is None:
         raise InputError("--t0", "a window with feature tracks", f"no track in the window at {t0!r}")
-    out = initialise_window(window, solver=solver, do_refine=do_refine,
-                            refine_config=InitPolicyConfig().refine)
+    out = initialise_window(window, solver=solver, do_refine=do_refine, refine_config=refine_config)
     cf = out.closed_form
 
     def vec(x):
@@ -368,7 +383,9 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
 
     return {
         "t0": float(window.t0), "t0_abs": float(window.t0 + rec.t0_abs), "status": out.status, "reason": out.reason,
-        "v0_imu": vec(out.v0), "g0_imu": vec(out.g0), "acc_bias": vec(out.acc_bias), "gyro_bias": vec(out.gyro_bias),
+        "v0_imu": vec(out.v0), "g0_imu": vec(out.g0),
+        "acc_bias": vec(out.acc_bias if ba is None else out.acc_bias + ba), "gyro_bias": vec(out.gyro_bias),
+        "acc_bias_known": ba is not None,
         "iterations": out.iterations, "solver": solver, "refined": out.refine is not None,
         "frames": frames, "stride": stride, "window_s": float(window.t_end - window.t0),
         "n_observations": len(window.obs), "n_points": int(cf.diagnostics.n_points),
