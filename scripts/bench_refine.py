@@ -6,8 +6,10 @@ For synthetic stereo windows of 7 keyframes (N_f = 3) with ~200 landmarks
 
 1. graph building, LM time per iteration and to convergence (tolerances 1e-9
    as in the paper, and gtsam's default 1e-5), Marginals;
-2. LM iterations to convergence from the p2o and from the o2o seed, with the
-   gyroscope bias held or estimated;
+2. LM iterations to convergence from the p2o and from the o2o seed (both
+   without gyroscope bias, b_g = 0), and from the p2o seed at the closed-form
+   gyroscope-bias estimate ("p2o+b_g"), with the bias held at the seed or
+   estimated in the graph;
 3. the cost of the closed-form gyroscope-bias estimate (solves, ms).
 
     python scripts/bench_refine.py [--windows 10] [--seed 0]
@@ -51,6 +53,7 @@ def main(argv=None) -> int:
         t = time.perf_counter()
         est = estimate_gyro_bias(w, gates=NO_GATES)
         t_gyro = time.perf_counter() - t
+        seeds["p2o+b_g"] = est.result
         row = dict(n_obs=len(w.obs), n_lm=0, t_build=t_build, t_gyro=t_gyro, gyro_solves=est.n_solves,
                    gyro_err=float(np.linalg.norm(est.gyro_bias - np.array(bg))))
         for name, seed in seeds.items():
@@ -82,11 +85,12 @@ def main(argv=None) -> int:
     print()
     print("| seed | gyro bias | tolerance | LM iterations (median) | ms / iteration | ms to convergence |")
     print("|---|---|---|---|---|---|")
-    for name in ("p2o", "o2o"):
+    for name in ("p2o", "o2o", "p2o+b_g"):
         for est_bg in ("hold", "bg"):
             for tol in (1e-9, 1e-5):
                 key = f"{name}/{est_bg}/{tol:g}"
-                print(f"| {name} | {'estimated' if est_bg == 'bg' else 'held at the seed (0)'} | {tol:g} | "
+                held = "held at the seed" + (" (0)" if name != "p2o+b_g" else "")
+                print(f"| {name} | {'estimated' if est_bg == 'bg' else held} | {tol:g} | "
                       f"{med(key + '/it'):.1f} | {med(key + '/per_it') * 1e3:.2f} | {med(key + '/lm') * 1e3:.1f} |")
     print()
     print(f"closed-form gyroscope-bias estimate: median {med('gyro_solves'):.0f} p2o solves, "

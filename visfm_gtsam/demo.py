@@ -60,11 +60,13 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
         print_fn(line)
     if rec.truth is not None and run.estimates:
         t = np.array([e.t for e in run.estimates])
-        p = np.array([e.p_w for e in run.estimates])
+        p_online = np.array([e.p_w for e in run.estimates])
+        p_final = run.smoothed["p_w"] if run.smoothed is not None else p_online
         ok = (t >= rec.truth.t_start) & (t <= rec.truth.t_end)
         if ok.sum() > 2:
-            print_fn(f"ATE against the ground truth (yaw + translation alignment): "
-                     f"{ate_rmse(p[ok], rec.truth.at(t[ok]).p_w):.3f} m")
+            p_true = rec.truth.at(t[ok]).p_w
+            print_fn(f"ATE against the ground truth (yaw + translation alignment): final estimate "
+                     f"{ate_rmse(p_final[ok], p_true):.3f} m, online {ate_rmse(p_online[ok], p_true):.3f} m")
     print_fn("outputs: " + ", ".join(str(v) for v in paths.values()))
     return 0 if run.init.policy is not None else 1
 
