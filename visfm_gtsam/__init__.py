@@ -8,7 +8,7 @@ Levenberg-Marquardt refinement and an iSAM2 hand-off.
 
 import logging as _logging
 
-from .closed_form import DEFAULT_GATES, NO_GATES, QualityGates, solve_o2o, solve_p2o
+from .closed_form import DEFAULT_GATES, NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
 from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
 from .kinematics import ImuKinematics, KinematicTerms
 from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, ImuData, Observations, Rig, Status, Window,
@@ -21,6 +21,6 @@ _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 __all__ = [
     "ImuData", "Camera", "Rig", "Observations", "Window", "observations_from_pixels",
     "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
-    "QualityGates", "DEFAULT_GATES", "NO_GATES", "ImuKinematics", "KinematicTerms",
+    "QualityGates", "DEFAULT_GATES", "NO_GATES", "OutlierConfig", "ImuKinematics", "KinematicTerms",
     "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",
 ]

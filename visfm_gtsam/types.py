@@ -445,7 +445,11 @@ class ClosedFormDiagnostics:
     rotation from the reference frame; rotation_axes_deg: second singular value
     of the rotation-vector spread (rotation about a second axis).
     parallax_deg: median over points of the largest angle between two of its
-    rays.  Times in seconds.
+    rays.  n_observations: observations of the window (with an outlier stage,
+    the caller's count, inliers and outliers); n_outliers: how many of them the
+    outlier stage rejected; outlier_iterations: its re-solves;
+    outlier_threshold_px: its final threshold on the angular reprojection
+    error, pixel equivalents (NaN without the stage).  Times in seconds.
     """
 
     cond: float = float("nan")
@@ -460,6 +464,8 @@ class ClosedFormDiagnostics:
     n_points: int = 0
     n_frames: int = 0
     n_outliers: int = 0
+    outlier_iterations: int = 0
+    outlier_threshold_px: float = float("nan")
     t_integrate: float = 0.0
     t_build: float = 0.0
     t_solve: float = 0.0
@@ -475,7 +481,10 @@ class ClosedFormResult:
     estimated).  gyro_bias (3,) the gyroscope bias that was removed (zeros if none).
     point_ids (M,), points (M, 3) in RCS, m.  depths (N,) per observation in input
     order (lambda of eq. 1, > 0 in front), m.  inliers (N,) bool: observations
-    used (all True without an outlier stage).
+    used (all True without an outlier stage; with one, rejected observations
+    are False, their points may be absent from point_ids and their depths are
+    the informative ray distances documented in
+    :mod:`visfm_gtsam.closed_form.outliers`).
     ok/status/reason: ``ok`` is True only for ``Status.OK``; otherwise the
     numbers are the best the solver could do (NaN where nothing could be computed).
     """
