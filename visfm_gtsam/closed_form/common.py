@@ -193,20 +193,35 @@ def _rig_has_baseline(window: Window) -> bool:
 def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bias: bool,
                    gamma: float | None, cond: float, cheirality: float, g_free: np.ndarray,
                    excitation: float, rot_deg: float, rot_axes_deg: float,
-                   parallax_deg: float) -> tuple[Status, str]:
-    """First failing gate (fixed order) and a reason listing every failure."""
+                   parallax_deg: float, acc_bias_est: np.ndarray | None = None,
+                   solved: bool = True) -> tuple[Status, str]:
+    """First failing gate (fixed order, the root cause first) and a reason listing every failure.
+
+    ``solved=False`` (singular or non-finite solve): only the structural gates
+    (frames, points, static) can name the cause; otherwise ILL_CONDITIONED.
+    """
     fails: list[tuple[Status, str]] = []
     multi = _rig_has_baseline(window)
     need = gates.frames_needed(multi, acc_bias)
     nf = window.n_frames
+    low_exc = np.isfinite(excitation) and excitation < gates.min_acc_excitation
+    if (not multi and rot_deg < gates.static_max_rotation_deg and low_exc
+            and parallax_deg < gates.min_parallax_deg):
+        fails.append((Status.STATIC, f"single camera at rest: rotation {rot_deg:.3g} deg < "
+                      f"{gates.static_max_rotation_deg:g} deg, acceleration variation {excitation:.3g} m/s^2, "
+                      f"parallax {parallax_deg:.3g} deg (v0 = 0 and g0 are determined, depths are not: "
+                      "use a static initialisation)"))
     if nf < need:
         fails.append((Status.TOO_FEW_FRAMES, f"{nf} frames, need {need} for a "
                       f"{'multi-camera' if multi else 'single-camera'} {'biased' if acc_bias else 'unbiased'} model"))
     if n_points < gates.min_points:
         fails.append((Status.TOO_FEW_POINTS, f"{n_points} points, need {gates.min_points}"))
+    if not solved:
+        fails.append((Status.ILL_CONDITIONED, f"reduced system numerically singular (condition number {cond:.3g})"))
+        return fails[0][0], "; ".join(r for _, r in fails)
     if parallax_deg < gates.min_parallax_deg:
         fails.append((Status.LOW_PARALLAX, f"median parallax {parallax_deg:.3g} deg < {gates.min_parallax_deg:g} deg"))
-    if not multi and np.isfinite(excitation) and excitation < gates.min_acc_excitation:
+    if not multi and low_exc:
         fails.append((Status.LOW_ACCELERATION, f"acceleration variation {excitation:.3g} m/s^2 < "
                       f"{gates.min_acc_excitation:g} m/s^2 (scale unobservable for a single camera)"))
     if acc_bias and rot_deg < gates.min_rotation_deg:
@@ -215,8 +230,15 @@ def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bi
     elif acc_bias and gamma is None and rot_axes_deg < gates.min_rotation_axes_deg:
         fails.append((Status.LOW_ROTATION, f"rotation about a second axis {rot_axes_deg:.3g} deg < "
                       f"{gates.min_rotation_axes_deg:g} deg: the unconstrained biased model needs two axes"))
-    if not (cond <= gates.max_cond):
-        fails.append((Status.ILL_CONDITIONED, f"condition number {cond:.3g} > {gates.max_cond:.3g}"))
+    max_cond = gates.max_cond_biased if acc_bias else gates.max_cond
+    if not (cond <= max_cond):
+        fails.append((Status.ILL_CONDITIONED, f"condition number {cond:.3g} > {max_cond:.3g}"))
+    if acc_bias and acc_bias_est is not None and np.all(np.isfinite(acc_bias_est)):
+        nb = float(np.linalg.norm(acc_bias_est))
+        if nb > gates.max_acc_bias:
+            fails.append((Status.ILL_CONDITIONED, f"estimated accelerometer bias |b_a| = {nb:.3g} m/s^2 > "
+                          f"{gates.max_acc_bias:g} m/s^2: the window does not separate bias from gravity "
+                          "(more rotation or a longer window needed)"))
     if np.isfinite(cheirality) and cheirality < gates.min_cheirality:
         fails.append((Status.CHEIRALITY, f"{100 * (1 - cheirality):.3g} % negative depths "
                       f"(allowed {100 * (1 - gates.min_cheirality):.3g} %)"))
@@ -247,14 +269,11 @@ def assemble(*, solver: str, window: Window, kin, z: np.ndarray, z_free: np.ndar
     excitation = _acc_excitation(kin, window, g0, ba if acc_bias else None)
     gates = DEFAULT_GATES if gates is None else gates
     n_obs = int(depths.shape[0])
-    if not solved or not finite:
-        status, reason = (Status.ILL_CONDITIONED,
-                          f"reduced system numerically singular (condition number {cond:.3g})")
-    else:
-        status, reason = evaluate_gates(gates, window=window, n_points=int(point_ids.shape[0]), acc_bias=acc_bias,
-                                        gamma=gamma, cond=cond, cheirality=cheir, g_free=g_free,
-                                        excitation=excitation, rot_deg=rot_deg, rot_axes_deg=rot_axes,
-                                        parallax_deg=parallax)
+    status, reason = evaluate_gates(gates, window=window, n_points=int(point_ids.shape[0]), acc_bias=acc_bias,
+                                    gamma=gamma, cond=cond, cheirality=cheir, g_free=g_free,
+                                    excitation=excitation, rot_deg=rot_deg, rot_axes_deg=rot_axes,
+                                    parallax_deg=parallax, acc_bias_est=ba if acc_bias else None,
+                                    solved=bool(solved and finite))
     t_end = time.perf_counter()
     diag = ClosedFormDiagnostics(
         cond=float(cond), cheirality=cheir, residual_rms=float(residual_rms), gravity_unconstrained=g_free,
