@@ -197,8 +197,9 @@ def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bi
                    solved: bool = True) -> tuple[Status, str]:
     """First failing gate (fixed order, the root cause first) and a reason listing every failure.
 
-    ``solved=False`` (singular or non-finite solve): only the structural gates
-    (frames, points, static) can name the cause; otherwise ILL_CONDITIONED.
+    The gates up to the rotation ones depend only on the data (IMU, bearings,
+    counts), so with ``solved=False`` (singular or non-finite solve) they still
+    name the cause; otherwise the status is ILL_CONDITIONED.
     """
     fails: list[tuple[Status, str]] = []
     multi = _rig_has_baseline(window)
@@ -216,9 +217,6 @@ def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bi
                       f"{'multi-camera' if multi else 'single-camera'} {'biased' if acc_bias else 'unbiased'} model"))
     if n_points < gates.min_points:
         fails.append((Status.TOO_FEW_POINTS, f"{n_points} points, need {gates.min_points}"))
-    if not solved:
-        fails.append((Status.ILL_CONDITIONED, f"reduced system numerically singular (condition number {cond:.3g})"))
-        return fails[0][0], "; ".join(r for _, r in fails)
     if parallax_deg < gates.min_parallax_deg:
         fails.append((Status.LOW_PARALLAX, f"median parallax {parallax_deg:.3g} deg < {gates.min_parallax_deg:g} deg"))
     if not multi and low_exc:
@@ -230,6 +228,9 @@ def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bi
     elif acc_bias and gamma is None and rot_axes_deg < gates.min_rotation_axes_deg:
         fails.append((Status.LOW_ROTATION, f"rotation about a second axis {rot_axes_deg:.3g} deg < "
                       f"{gates.min_rotation_axes_deg:g} deg: the unconstrained biased model needs two axes"))
+    if not solved:
+        fails.append((Status.ILL_CONDITIONED, f"reduced system numerically singular (condition number {cond:.3g})"))
+        return fails[0][0], "; ".join(r for _, r in fails)
     max_cond = gates.max_cond_biased if acc_bias else gates.max_cond
     if not (cond <= max_cond):
         fails.append((Status.ILL_CONDITIONED, f"condition number {cond:.3g} > {max_cond:.3g}"))
@@ -268,6 +269,8 @@ def assemble(*, solver: str, window: Window, kin, z: np.ndarray, z_free: np.ndar
     rot_deg, rot_axes = rotation
     excitation = _acc_excitation(kin, window, g0, ba if acc_bias else None)
     gates = DEFAULT_GATES if gates is None else gates
+    if not isinstance(gates, QualityGates):
+        raise InputError("gates", "a QualityGates or None", type(gates).__name__)
     n_obs = int(depths.shape[0])
     status, reason = evaluate_gates(gates, window=window, n_points=int(point_ids.shape[0]), acc_bias=acc_bias,
                                     gamma=gamma, cond=cond, cheirality=cheir, g_free=g_free,
