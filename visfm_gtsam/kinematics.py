@@ -41,6 +41,7 @@ from .lie import quat_cumprod, quat_exp, quat_to_rot, so3_exp
 from .types import ImuData
 from .backend import resolve
 from .errors import InputError
+from ._checks import finite_scalar, float_array
 
 __all__ = ["KinematicTerms", "Kinematics", "ImuKinematics", "integrate_imu"]
 
@@ -73,13 +74,17 @@ class ImuKinematics:
     """
 
     def __init__(self, imu: ImuData, t0: float, t_end: float, gyro_bias=None, backend: str | None = None):
+        if not isinstance(imu, ImuData):
+            raise InputError("imu", "an ImuData", type(imu).__name__)
+        t0 = finite_scalar("t0", t0)
+        t_end = finite_scalar("t_end", t_end)
         if t_end < t0:
             raise InputError("t_end", f">= t0 = {t0!r}", repr(t_end))
         if imu.t[0] > t0 + 1e-12 or imu.t[-1] < t_end - 1e-12:
             raise InputError("imu.t", f"samples covering [{t0!r}, {t_end!r}]", f"[{imu.t[0]!r}, {imu.t[-1]!r}]")
         self.t0 = float(t0)
         self.t_end = float(t_end)
-        bg = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).reshape(3)
+        bg = np.zeros(3) if gyro_bias is None else np.array(float_array("gyro_bias", gyro_bias, (3,)))
         self.gyro_bias = bg
         self.backend = resolve(backend)
         if self.backend == "numba":
@@ -142,6 +147,8 @@ class ImuKinematics:
     def at(self, t) -> KinematicTerms:
         """Terms of eq. (3) at absolute times t (n,) in [t0, t_end]."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
+        if t.ndim != 1 or not np.all(np.isfinite(t)):
+            raise InputError("t", "a finite 1-D array of query times", f"shape {t.shape}")
         tg = self._grid
         eps = 1e-9
         if t.size and (t.min() < self.t0 - eps or t.max() > self.t_end + eps):

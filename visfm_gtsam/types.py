@@ -37,6 +37,11 @@ __all__ = [
 ]
 
 
+#: Largest accepted |x/z| or |y/z| of an observation: beyond it the bearing is within
+#: 0.06 deg of the image plane, which no pinhole measurement produces.
+MAX_NORMALIZED_COORD = 1e3
+
+
 def _set(obj, name, value):
     object.__setattr__(obj, name, value)
 
@@ -210,6 +215,11 @@ class Observations:
         xy = float_array("obs.xy", self.xy, ("N", 2), sizes)
         if t.shape[0] == 0:
             raise InputError("obs", "at least one observation", "0")
+        big = np.abs(xy).max(axis=1) > MAX_NORMALIZED_COORD
+        if np.any(big):
+            i = int(np.argmax(big))
+            raise InputError("obs.xy", f"normalized coordinates within +-{MAX_NORMALIZED_COORD:g} (a bearing within "
+                             "89.94 deg of the optical axis, in front of the camera)", f"{xy[i].tolist()} at index {i}")
         if np.any(cam < 0):
             raise InputError("obs.cam", "non-negative camera indices", f"{int(cam.min())}")
         if self.frame_t is None:
@@ -232,7 +242,10 @@ class Observations:
     @classmethod
     def from_bearings(cls, t, cam, point_id, bearings, frame_t=None, tol: float = 1e-6) -> "Observations":
         """Build from unit bearing vectors (N, 3) in the camera frame (z > 0 in front)."""
-        b = float_array("obs.bearings", bearings, (None, 3))
+        sizes: dict = {}
+        b = float_array("obs.bearings", bearings, ("N", 3), sizes)
+        float_array("obs.t", t, ("N",), sizes)
+        tol = finite_scalar("tol", tol, positive=True)
         n = np.linalg.norm(b, axis=1)
         if np.any(n == 0):
             raise InputError("obs.bearings", "non-zero unit vectors", f"zero vector at index {int(np.argmax(n == 0))}")

@@ -75,6 +75,31 @@ def make_kinematics(window: Window, kinematics, gyro_bias, backend: str = "numpy
     return ImuKinematics(window.imu, window.t0, window.t_end, gyro_bias, backend)
 
 
+def terms_at(kin, t: np.ndarray):
+    """``kin.at(t)``, checked when the kinematics were injected by the caller.
+
+    Injected kinematics must return dt (n,), R (n, 3, 3), S (n, 3), B (n, 3, 3),
+    all finite, R orthonormal to 1e-6; anything else is the caller's mistake
+    (:class:`InputError` naming ``kinematics.at``), not a solver failure.
+    """
+    terms = kin.at(t)
+    if isinstance(kin, ImuKinematics):
+        return terms
+    from .._checks import float_array
+
+    sizes = {"n": t.shape[0]}
+    for name, shape in (("dt", ("n",)), ("R", ("n", 3, 3)), ("S", ("n", 3)), ("B", ("n", 3, 3))):
+        if not hasattr(terms, name):
+            raise InputError("kinematics.at", "an object with dt, R, S and B (KinematicTerms)",
+                             type(terms).__name__)
+        float_array(f"kinematics.at(t).{name}", getattr(terms, name), shape, sizes)
+    R = np.asarray(terms.R, dtype=float)
+    err = float(np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max()) if R.shape[0] else 0.0
+    if err > 1e-6:
+        raise InputError("kinematics.at(t).R", "rotation matrices (|R^T R - I| <= 1e-6)", f"|R^T R - I| = {err:.2e}")
+    return terms
+
+
 def gravity_hint(prep: Prepared) -> np.ndarray:
     """Rough direction of g0 in RCS: -S(t_last) (S ~ -dt^2/2 g0 for short windows)."""
     return -prep.S_u[-1] if prep.S_u.shape[0] else np.zeros(3)
@@ -91,7 +116,7 @@ def prepare(window: Window, kin) -> Prepared:
     rig = window.rig
     t = obs.t
     tu, inv_u, n_u = np.unique(t, return_inverse=True, return_counts=True)
-    terms = kin.at(tu)
+    terms = terms_at(kin, tu)
     R_u, S_u, B_u, dt_u = terms.R, terms.S, terms.B, np.asarray(terms.dt, dtype=float)
     C = len(rig)
     if C == 1:

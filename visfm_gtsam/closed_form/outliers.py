@@ -69,7 +69,7 @@ from .._checks import describe, finite_scalar
 from ..backend import resolve
 from ..errors import InputError
 from ..types import ClosedFormResult, Status, Window
-from .common import check_common_args, make_kinematics
+from .common import check_common_args, make_kinematics, terms_at
 from .gates import NO_GATES, QualityGates
 from .p2o import inv_sym3
 
@@ -170,7 +170,7 @@ class _Scorer:
     def build(cls, window: Window, kin, focal_px: float) -> "_Scorer":
         obs, rig = window.obs, window.rig
         tu, inv = np.unique(obs.t, return_inverse=True)
-        terms = kin.at(tu)
+        terms = terms_at(kin, tu)
         R_u = np.asarray(terms.R, dtype=float)
         C = len(rig)
         # camera rotation and lever arm once per distinct (time, camera) pair
