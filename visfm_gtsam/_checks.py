@@ -40,7 +40,8 @@ def _as_array(name: str, value, dtype_kind: str) -> np.ndarray:
     except Exception as exc:  # ragged lists and the like
         raise InputError(name, "a numeric array", f"{type(value).__name__} ({exc})") from None
     if arr.dtype == object or arr.dtype.kind not in "iuf":
-        raise InputError(name, f"a {dtype_kind} numeric array (not bool, complex, str or object)", describe(arr))
+        raise InputError(name, f"{'an' if dtype_kind[0] in 'aeiou' else 'a'} {dtype_kind} numeric array "
+                         "(not bool, complex, str or object)", describe(arr))
     return arr
 
 
