@@ -73,7 +73,10 @@ and the named scenes of :mod:`visfm_gtsam.sim.degenerate`):
   (bad calibration, time offset, bias, outliers, weak geometry), even if the
   constrained solve hides it.  Good stereo windows measured <= 0.01 (0.3 px)
   and <= 0.05 (1 px), mono 1 s windows <= 0.003; 5-frame mono windows reach
-  0.12-0.22, and those are the ones with 20-110 % velocity error.
+  0.12-0.22, and those are the ones with 20-110 % velocity error.  Broken
+  inputs on a good stereo window measured: 30 ms camera-IMU time offset
+  0.16-0.20, accelerometer scale 1.3 0.23, gyro sign flipped 0.23-0.27 -- all
+  passed the former 0.25 with 0.2-1.4 m/s velocity error.
 
 Single camera, honestly: over 0.46 s at 0.3 px a single camera's scale is
 noise-limited even when every gate passes (measured median velocity error

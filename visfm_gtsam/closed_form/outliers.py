@@ -392,8 +392,8 @@ def _ransac(solver, window: Window, sc: _Scorer, kin, cfg: OutlierConfig, acc_bi
             p_good = w ** k
             if p_good >= 1.0 - 1e-12:
                 needed = trial
-            elif p_good > 0:
-                needed = int(math.ceil(math.log(0.01) / math.log(1.0 - p_good)))
+            elif -math.log1p(-p_good) > 0.0:  # 0 when p_good underflows: keep the configured maximum
+                needed = int(min(math.ceil(math.log(0.01) / math.log1p(-p_good)), cfg.ransac_trials))
     return best, trial
 
 

@@ -1,0 +1,203 @@
+#!/usr/bin/env python
+"""Robustness of the closed form, as two markdown tables.
+
+1. Named bad and degenerate cases: what each input gets from the solvers
+   (a status with its reason, or the InputError message), with the velocity
+   error where a solution exists.
+2. Outlier experiment in the paper's synthetic set-up (stereo VGA 30 Hz,
+   800 Hz IMU, 5 frames, N_f = 3, sigma_u = 0.3 px, every 3rd window start of
+   a 13 s walking sequence, fixed seed): 0 / 10 / 20 % of the tracks get wrong
+   matches (``random``: the track jumps to random pixels in 1-2 of its frames;
+   ``swap``: two tracks exchange their observations in 1-2 frames); p2o
+   without the outlier stage, with it, and with RANSAC over tracks first.
+   Errors are means over the windows (velocity: relative, %; gravity: deg);
+   the time ratio is the stage's total time over the plain solve's on the same
+   windows (calls interleaved).
+
+    python scripts/robustness_table.py [--seed 0] [--skip-outliers]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from visfm_gtsam import (NO_GATES, Camera, ImuData, InputError, Observations, OutlierConfig, QualityGates, Rig,
+                         Window, solve_o2o, solve_p2o)
+from visfm_gtsam.backend import numba_available, warm_up
+from visfm_gtsam.metrics import gravity_error_deg, velocity_error
+from visfm_gtsam.sim import ImuNoise, SimSequence, corrupt_tracks, make_rig, walking_trajectory
+from visfm_gtsam.sim.degenerate import degenerate_scene
+
+NOISY_IMU = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3)
+
+
+def _cell(text: str, width: int = 170) -> str:
+    text = text.replace("|", "/").replace("\n", " ")
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _scene_rows(seed: int):
+    rng = np.random.default_rng
+    rows = []
+
+    def solve_row(case, desc, window, truth, solver=solve_p2o, **kw):
+        res = solver(window, **kw)
+        err = (f"{np.linalg.norm(res.v0 - truth.v0):.3g}" if np.all(np.isfinite(res.v0)) else "-") if truth else "-"
+        rows.append((case, desc, solver.__name__.replace("solve_", ""), res.status.value, _cell(res.reason), err))
+
+    scenes = [
+        ("walking", True, False, "good reference window"),
+        ("walking", True, True, "good window, biased model"),
+        ("static", True, False, "rig at rest (stereo: solvable)"),
+        ("static", False, False, "rig at rest (single camera)"),
+        ("constant_velocity", True, False, "straight line (stereo: baseline gives scale)"),
+        ("constant_velocity", False, False, "straight line (single camera)"),
+        ("pure_rotation", True, False, "rotation in place (stereo)"),
+        ("pure_rotation", False, False, "rotation in place (single camera)"),
+        ("planar", True, True, "no rotation, biased model"),
+        ("planar", False, False, "no rotation, single camera (noise-limited, passes)"),
+        ("same_bearing", False, False, "all points on one ray"),
+        ("few_points", True, False, "3 points"),
+        ("few_frames", True, False, "2 frames"),
+    ]
+    for name, stereo, biased, desc in scenes:
+        sw = degenerate_scene(name, stereo=stereo, rng=rng(seed + 4), imu_noise=NOISY_IMU)
+        label = f"{name} {'stereo' if stereo else 'mono'}{' biased' if biased else ''}"
+        solve_row(label, desc, sw.window, sw.truth, acc_bias=biased)
+
+    sw = degenerate_scene("walking", stereo=True, rng=rng(seed + 4), imu_noise=NOISY_IMU)
+    w, imu, tr = sw.window, sw.window.imu, sw.truth
+    solve_row("accelerometer scale", "acc x 1.3", Window(ImuData(imu.t, imu.gyro, 1.3 * imu.acc), w.rig, w.obs, w.t0), tr)
+    solve_row("time offset", "IMU clock 30 ms late", Window(ImuData(imu.t + 0.03, imu.gyro, imu.acc), w.rig, w.obs,
+                                                             w.t0), tr)
+    solve_row("gyro sign", "gyro x -1", Window(ImuData(imu.t, -imu.gyro, imu.acc), w.rig, w.obs, w.t0), tr)
+    o = w.obs
+    solve_row("mirrored image", "xy x -1 (camera frame flipped)",
+              w.with_obs(Observations(o.t, o.cam, o.point_id, -o.xy, o.frame_t)), tr)
+    bad_w, _ = corrupt_tracks(w, 0.2, rng(seed + 5))
+    solve_row("wrong matches", "20 % of tracks, no outlier stage", bad_w, tr)
+    solve_row("wrong matches", "20 % of tracks, OutlierConfig()", bad_w, tr, outliers=OutlierConfig())
+    solve_row("wrong matches", "20 % of tracks, o2o + OutlierConfig()", bad_w, tr, solver=solve_o2o,
+              outliers=OutlierConfig())
+    bad_w, _ = corrupt_tracks(w, 0.7, rng(seed + 6), frames=(3, 5))
+    solve_row("mostly wrong matches", "70 % of tracks, 3-5 frames each", bad_w, tr, outliers=OutlierConfig())
+
+    # caller mistakes
+    K = 60
+    t = np.arange(K) * 0.01
+    gyro, acc = np.zeros((K, 3)), np.tile([0, 0, 9.81], (K, 1))
+    ot, oc, op, oxy = np.array([0.1, 0.1, 0.2, 0.2]), np.zeros(4, int), np.array([1, 2, 1, 2]), np.zeros((4, 2))
+    imu0 = ImuData(t, gyro, acc)
+    rig0 = Rig((Camera(np.eye(4)),))
+    obs0 = Observations(ot, oc, op, oxy)
+    gap_t = np.r_[np.arange(20) * 0.01, 0.5 + np.arange(20) * 0.01]
+    bad_calls = [
+        ("gyro shape", "gyro (K, 2)", lambda: ImuData(t, np.zeros((K, 2)), acc)),
+        ("non-finite IMU", "acc with a NaN", lambda: ImuData(t, gyro, np.where(np.arange(K)[:, None] == 7, np.nan, acc))),
+        ("duplicate timestamp", "imu.t[10] = imu.t[9]", lambda: ImuData(np.r_[t[:10], t[9], t[11:]], gyro, acc)),
+        ("decreasing timestamp", "imu.t[10] < imu.t[9]", lambda: ImuData(np.r_[t[:10], t[9] - 0.005, t[11:]], gyro,
+                                                                          acc)),
+        ("bool array", "gyro of bools", lambda: ImuData(t, gyro > 0, acc)),
+        ("IMU gap", "0.3 s without samples", lambda: Window(ImuData(gap_t, np.zeros((40, 3)), np.tile([0, 0, 9.81],
+                                                                                                     (40, 1))),
+                                                         rig0, Observations(np.array([0.1, 0.1, 0.6, 0.6]), oc, op,
+                                                                            oxy))),
+        ("outside the IMU span", "observations at 0.7 s, IMU to 0.59 s",
+         lambda: Window(imu0, rig0, Observations(np.array([0.1, 0.1, 0.7, 0.7]), oc, op, oxy))),
+        ("unknown camera", "cam index 1 in a 1-camera rig",
+         lambda: Window(imu0, rig0, Observations(ot, np.array([0, 1, 0, 0]), op, oxy))),
+        ("single-observation track", "point 3 seen once",
+         lambda: Window(imu0, rig0, Observations(ot, oc, np.array([1, 2, 1, 3]), oxy))),
+        ("zero bearing", "bearing (0, 0, 0)",
+         lambda: Observations.from_bearings(ot, oc, op, [[0, 0, 0], [0, 0, 1], [0, 0, 1], [0, 0, 1]])),
+        ("non-unit bearing", "bearing of norm 2",
+         lambda: Observations.from_bearings(ot, oc, op, [[0, 0, 2], [0, 0, 1], [0, 0, 1], [0, 0, 1]])),
+        ("point behind the camera", "bearing z < 0",
+         lambda: Observations.from_bearings(ot, oc, op, [[0.6, 0, -0.8], [0, 0, 1], [0, 0, 1], [0, 0, 1]])),
+        ("grazing bearing", "xy = (1e6, 0)", lambda: Observations(ot, oc, op, [[1e6, 0], [0, 0], [0, 0], [0, 0]])),
+        ("non-rigid extrinsic", "T_imu_cam with a scaled rotation", lambda: Camera(np.diag([2.0, 1, 1, 1]))),
+        ("negative gravity", "gravity=-9.81", lambda: solve_p2o(Window(imu0, rig0, obs0), gravity=-9.81)),
+        ("bad gate", "QualityGates(min_points=0)", lambda: QualityGates(min_points=0)),
+        ("bad outlier config", "OutlierConfig(n_sigma=0)", lambda: OutlierConfig(n_sigma=0.0)),
+        ("unknown backend", "backend='fortran'", lambda: solve_o2o(Window(imu0, rig0, obs0), backend="fortran")),
+    ]
+    for case, desc, thunk in bad_calls:
+        try:
+            thunk()
+            rows.append((case, desc, "-", "no error (!)", "", "-"))
+        except InputError as e:
+            rows.append((case, desc, "-", "InputError", _cell(str(e)), "-"))
+    return rows
+
+
+def outlier_experiment(seed: int):
+    rng = np.random.default_rng(seed)
+    seq = SimSequence(walking_trajectory(np.random.default_rng(seed + 1)), make_rig(stereo=True), duration=13.0,
+                      imu_rate=800.0)
+    cases = [(0.0, "-"), (0.1, "random"), (0.2, "random"), (0.1, "swap"), (0.2, "swap")]
+    stages = [("none", None), ("iterative", OutlierConfig()), ("RANSAC + iterative", OutlierConfig(ransac_trials=100))]
+    acc = {(c, s): {"v": [], "g": [], "t": [], "t0": [], "caught": [], "lost": []} for c in cases for s, _ in stages}
+    n_win = 0
+    for start in seq.window_starts(5, 3, step=3):
+        sw = seq.window(int(start), 5, 3, rng=rng, sigma_px=0.3)
+        if np.linalg.norm(sw.truth.v0) < 0.01:
+            continue
+        n_win += 1
+        for frac, mode in cases:
+            w, hit = (sw.window, np.zeros(len(sw.window.obs), bool)) if frac == 0 else \
+                corrupt_tracks(sw.window, frac, rng, mode=mode)
+            t = time.perf_counter()
+            solve_p2o(w, gates=NO_GATES)
+            t_plain = time.perf_counter() - t
+            for name, cfg in stages:
+                t = time.perf_counter()
+                res = solve_p2o(w, gates=NO_GATES, outliers=cfg)
+                dt = time.perf_counter() - t
+                a = acc[((frac, mode), name)]
+                a["v"].append(100 * velocity_error(res.v0, sw.truth.v0))
+                a["g"].append(gravity_error_deg(res.g0, sw.truth.g0))
+                a["t"].append(dt)
+                a["t0"].append(t_plain)
+                if hit.any():
+                    a["caught"].append(np.mean(~res.inliers[hit]))
+                a["lost"].append(np.mean(~res.inliers[~hit]))
+    lines = [f"{n_win} windows (seed {seed}); errors are means over the windows; clean p2o is the first row.",
+             "",
+             "| contamination | wrong matches | outlier stage | mean velocity error % | mean gravity error deg | "
+             "wrong obs. rejected % | good obs. rejected % | median ms | time ratio |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for frac, mode in cases:
+        for name, _ in stages:
+            if frac == 0 and name.startswith("RANSAC"):
+                continue
+            a = acc[((frac, mode), name)]
+            ratio = np.sum(a["t"]) / np.sum(a["t0"])
+            caught = f"{100 * np.mean(a['caught']):.1f}" if a["caught"] else "-"
+            lines.append(f"| {100 * frac:.0f} % | {mode} | {name} | {np.mean(a['v']):.2f} | {np.mean(a['g']):.3f} | "
+                         f"{caught} | {100 * np.mean(a['lost']):.2f} | {1e3 * np.median(a['t']):.2f} | {ratio:.2f} |")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip-outliers", action="store_true", help="only the first table")
+    args = ap.parse_args(argv)
+    if numba_available():
+        warm_up()
+    print("| case | input | solver | status / exception | reason / message | v0 error m/s |")
+    print("|---|---|---|---|---|---|")
+    for row in _scene_rows(args.seed):
+        print("| " + " | ".join(row) + " |")
+    if not args.skip_outliers:
+        print()
+        for line in outlier_experiment(args.seed):
+            print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
