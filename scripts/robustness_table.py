@@ -11,8 +11,8 @@
    ``swap``: two tracks exchange their observations in 1-2 frames); p2o
    without the outlier stage, with it, and with RANSAC over tracks first.
    Errors are means over the windows (velocity: relative, %; gravity: deg);
-   the time ratio is the stage's total time over the plain solve's on the same
-   windows (calls interleaved).
+   times are the best of 3 calls per window, the time ratio the median over
+   windows of (time with the stage) / (plain p2o time on the same window).
 
     python scripts/robustness_table.py [--seed 0] [--skip-outliers]
 """
@@ -133,6 +133,16 @@ def _scene_rows(seed: int):
     return rows
 
 
+def _best_time(f, repeat: int = 3) -> float:
+    """Shortest of ``repeat`` wall times of f(), s (robust to load from other processes)."""
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        f()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
 def outlier_experiment(seed: int):
     rng = np.random.default_rng(seed)
     seq = SimSequence(walking_trajectory(np.random.default_rng(seed + 1)), make_rig(stereo=True), duration=13.0,
@@ -141,6 +151,7 @@ def outlier_experiment(seed: int):
     stages = [("none", None), ("iterative", OutlierConfig()), ("RANSAC + iterative", OutlierConfig(ransac_trials=100))]
     acc = {(c, s): {"v": [], "g": [], "t": [], "t0": [], "caught": [], "lost": []} for c in cases for s, _ in stages}
     n_win = 0
+    clean_ratio: dict = {}
     for start in seq.window_starts(5, 3, step=3):
         sw = seq.window(int(start), 5, 3, rng=rng, sigma_px=0.3)
         if np.linalg.norm(sw.truth.v0) < 0.01:
@@ -149,13 +160,11 @@ def outlier_experiment(seed: int):
         for frac, mode in cases:
             w, hit = (sw.window, np.zeros(len(sw.window.obs), bool)) if frac == 0 else \
                 corrupt_tracks(sw.window, frac, rng, mode=mode)
-            t = time.perf_counter()
-            solve_p2o(w, gates=NO_GATES)
-            t_plain = time.perf_counter() - t
+            solve_p2o(w, gates=NO_GATES)  # untimed: fills the window's cached frame times
+            t_plain = _best_time(lambda: solve_p2o(w, gates=NO_GATES))
             for name, cfg in stages:
-                t = time.perf_counter()
                 res = solve_p2o(w, gates=NO_GATES, outliers=cfg)
-                dt = time.perf_counter() - t
+                dt = _best_time(lambda: solve_p2o(w, gates=NO_GATES, outliers=cfg))
                 a = acc[((frac, mode), name)]
                 a["v"].append(100 * velocity_error(res.v0, sw.truth.v0))
                 a["g"].append(gravity_error_deg(res.g0, sw.truth.g0))
@@ -164,7 +173,14 @@ def outlier_experiment(seed: int):
                 if hit.any():
                     a["caught"].append(np.mean(~res.inliers[hit]))
                 a["lost"].append(np.mean(~res.inliers[~hit]))
-    lines = [f"{n_win} windows (seed {seed}); errors are means over the windows; clean p2o is the first row.",
+            if frac == 0:
+                for key, f in (("p2o-numpy", lambda c: solve_p2o(w, gates=NO_GATES, outliers=c, backend="numpy")),
+                               ("o2o", lambda c: solve_o2o(w, gates=NO_GATES, outliers=c))):
+                    f(None)
+                    clean_ratio.setdefault(key, []).append(_best_time(lambda: f(OutlierConfig()))
+                                                           / _best_time(lambda: f(None)))
+    lines = [f"{n_win} windows (seed {seed}); errors are means over the windows; clean p2o is the first row; "
+             "time ratio = median over windows of (time with the stage) / (plain p2o time).",
              "",
              "| contamination | wrong matches | outlier stage | mean velocity error % | mean gravity error deg | "
              "wrong obs. rejected % | good obs. rejected % | median ms | time ratio |",
@@ -174,10 +190,14 @@ def outlier_experiment(seed: int):
             if frac == 0 and name.startswith("RANSAC"):
                 continue
             a = acc[((frac, mode), name)]
-            ratio = np.sum(a["t"]) / np.sum(a["t0"])
+            ratio = float(np.median(np.asarray(a["t"]) / np.asarray(a["t0"])))
             caught = f"{100 * np.mean(a['caught']):.1f}" if a["caught"] else "-"
             lines.append(f"| {100 * frac:.0f} % | {mode} | {name} | {np.mean(a['v']):.2f} | {np.mean(a['g']):.3f} | "
                          f"{caught} | {100 * np.mean(a['lost']):.2f} | {1e3 * np.median(a['t']):.2f} | {ratio:.2f} |")
+    lines.append("")
+    lines.append("Clean windows, time ratio of the stage for the other solvers: " + ", ".join(
+        f"{k} {np.median(v):.2f}" for k, v in clean_ratio.items()) + " (the compiled p2o above is the fastest "
+                 "solve, so the same absolute overhead weighs most there).")
     return lines
 
 

@@ -160,11 +160,21 @@ class _Scorer:
     q: np.ndarray         # (N, 3) unit bearings in RCS
     lever: np.ndarray     # (N, 3) R_I p_imu_cam in RCS
     focal: np.ndarray     # (N,) px per radian of each observation's camera
-    pids: np.ndarray      # (M,) sorted distinct point ids of the window
-    pinv: np.ndarray      # (N,) observation -> track
-    order: np.ndarray     # (N,) observations sorted by track
-    starts: np.ndarray    # (M,) segment starts in that order
-    counts: np.ndarray    # (M,) observations per track
+    obs_pid: np.ndarray   # (N,) point id of each observation
+
+    # track structure, computed on first use (a clean window never needs it)
+    @functools.cached_property
+    def _tracks(self):
+        pids, pinv, counts = np.unique(self.obs_pid, return_inverse=True, return_counts=True)
+        order = np.argsort(pinv, kind="stable")
+        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+        return pids, pinv, order, starts, counts
+
+    pids = property(lambda self: self._tracks[0])      # (M,) sorted distinct point ids of the window
+    pinv = property(lambda self: self._tracks[1])      # (N,) observation -> track
+    order = property(lambda self: self._tracks[2])     # (N,) observations sorted by track
+    starts = property(lambda self: self._tracks[3])    # (M,) segment starts in that order
+    counts = property(lambda self: self._tracks[4])    # (M,) observations per track
 
     @classmethod
     def build(cls, window: Window, kin, focal_px: float) -> "_Scorer":
@@ -187,12 +197,8 @@ class _Scorer:
         u /= np.sqrt(np.einsum("ni,ni->n", u, u))[:, None]
         q = np.einsum("nij,nj->ni", R_pair[sel], u)
         f_cam = np.array([0.5 * (c.K[0, 0] + c.K[1, 1]) if c.K is not None else focal_px for c in rig.cameras])
-        pids, pinv, counts = np.unique(obs.point_id, return_inverse=True, return_counts=True)
-        order = np.argsort(pinv, kind="stable")
-        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
         return cls(window, np.asarray(terms.dt, dtype=float), inv, R_u, np.asarray(terms.S, dtype=float),
-                   np.asarray(terms.B, dtype=float), q, lever_pair[sel], f_cam[obs.cam], pids, pinv, order, starts,
-                   counts)
+                   np.asarray(terms.B, dtype=float), q, lever_pair[sel], f_cam[obs.cam], obs.point_id)
 
     def camera_positions(self, v0, g0, b_a) -> np.ndarray:
         """p_C (N, 3) in RCS: p_I + R_I p_imu_cam with p_I = dt v0 + dt^2/2 g0 + S - B b_a (eq. 3)."""
@@ -230,11 +236,17 @@ class _Scorer:
         else the midpoints of the ``use`` observations.
         """
         p_c = self.camera_positions(*z)
-        n_given = 0 if point_ids is None else point_ids.shape[0]
-        m = self.midpoints(p_c, use) if n_given < self.pids.shape[0] else np.empty((self.pids.shape[0], 3))
-        if n_given:
-            m[np.searchsorted(self.pids, point_ids)] = points
-        d = m[self.pinv] - p_c
+        m_obs = None
+        if point_ids is not None and point_ids.shape[0]:
+            j = np.minimum(np.searchsorted(point_ids, self.obs_pid), point_ids.shape[0] - 1)
+            if np.array_equal(point_ids[j], self.obs_pid):  # every track given: no triangulation
+                m_obs = points[j]
+        if m_obs is None:
+            m = self.midpoints(p_c, use)
+            if point_ids is not None and point_ids.shape[0]:
+                m[np.searchsorted(self.pids, point_ids)] = points
+            m_obs = m[self.pinv]
+        d = m_obs - p_c
         along = np.einsum("ni,ni->n", d, self.q)
         return np.arctan2(_cross_norm(self.q, d), along) * self.focal, along
 
@@ -311,21 +323,21 @@ class _Scorer:
         hypothesis (:meth:`robust_use`); then every observation (also ones
         rejected before) is compared with the threshold and the track rule applies.
         """
-        p_c = self.camera_positions(*z)
         r, _ = self.errors(z, use, point_ids, points)
         if thr is None:
             fin = r[np.isfinite(r)]
             sigma = float(np.median(fin)) / _RAYLEIGH_MEDIAN if fin.size else float("inf")
             thr = max(cfg.n_sigma * sigma, cfg.floor_px)
         bad = ~(r <= thr)
-        if bad.any():
-            tracks = np.unique(self.pinv[bad])
-            rob = self.robust_use(p_c, tracks, thr)
-            use = np.where(np.isin(self.pinv, tracks), rob, use)
-            if point_ids is not None:
-                keep = ~np.isin(point_ids, self.pids[tracks])
-                point_ids, points = point_ids[keep], points[keep]
-            r, _ = self.errors(z, use, point_ids, points)
+        if not bad.any():  # every observation within the threshold: nothing to re-triangulate or reject
+            return r, np.ones(r.shape[0], dtype=bool), float(thr)
+        tracks = np.unique(self.pinv[bad])
+        rob = self.robust_use(self.camera_positions(*z), tracks, thr)
+        use = np.where(np.isin(self.pinv, tracks), rob, use)
+        if point_ids is not None:
+            keep = ~np.isin(point_ids, self.pids[tracks])
+            point_ids, points = point_ids[keep], points[keep]
+        r, _ = self.errors(z, use, point_ids, points)
         inl = self.track_rule(r <= thr, cfg.min_track_inlier_fraction)
         return r, inl, float(thr)
 
