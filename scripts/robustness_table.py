@@ -35,7 +35,7 @@ NOISY_IMU = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3)
 
 
 def _cell(text: str, width: int = 170) -> str:
-    text = text.replace("|", "/").replace("\n", " ")
+    text = text.replace("|", "\\|").replace("\n", " ")
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
