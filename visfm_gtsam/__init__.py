@@ -8,7 +8,7 @@ Levenberg-Marquardt refinement and an iSAM2 hand-off.
 
 import logging as _logging
 
-from .closed_form import DEFAULT_GATES, NO_GATES, QualityGates, solve_o2o, solve_p2o
+from .closed_form import DEFAULT_GATES, NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
 from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
 from .kinematics import ImuKinematics, KinematicTerms
 from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, Frame, ImuData, Observations, Rig, Status, Window,
@@ -22,6 +22,6 @@ __all__ = [
     "ImuData", "Camera", "Rig", "Observations", "Window", "Frame", "observations_from_pixels",
     "frames_from_observations", "observations_from_frames",
     "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
-    "QualityGates", "DEFAULT_GATES", "NO_GATES", "ImuKinematics", "KinematicTerms",
+    "QualityGates", "DEFAULT_GATES", "NO_GATES", "OutlierConfig", "ImuKinematics", "KinematicTerms",
     "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",
 ]

@@ -40,6 +40,11 @@ __all__ = [
 ]
 
 
+#: Largest accepted |x/z| or |y/z| of an observation: beyond it the bearing is within
+#: 0.06 deg of the image plane, which no pinhole measurement produces.
+MAX_NORMALIZED_COORD = 1e3
+
+
 def _set(obj, name, value):
     object.__setattr__(obj, name, value)
 
@@ -213,6 +218,11 @@ class Observations:
         xy = float_array("obs.xy", self.xy, ("N", 2), sizes)
         if t.shape[0] == 0:
             raise InputError("obs", "at least one observation", "0")
+        big = np.abs(xy).max(axis=1) > MAX_NORMALIZED_COORD
+        if np.any(big):
+            i = int(np.argmax(big))
+            raise InputError("obs.xy", f"normalized coordinates within +-{MAX_NORMALIZED_COORD:g} (a bearing within "
+                             "89.94 deg of the optical axis, in front of the camera)", f"{xy[i].tolist()} at index {i}")
         if np.any(cam < 0):
             raise InputError("obs.cam", "non-negative camera indices", f"{int(cam.min())}")
         if self.frame_t is None:
@@ -235,7 +245,10 @@ class Observations:
     @classmethod
     def from_bearings(cls, t, cam, point_id, bearings, frame_t=None, tol: float = 1e-6) -> "Observations":
         """Build from unit bearing vectors (N, 3) in the camera frame (z > 0 in front)."""
-        b = float_array("obs.bearings", bearings, (None, 3))
+        sizes: dict = {}
+        b = float_array("obs.bearings", bearings, ("N", 3), sizes)
+        float_array("obs.t", t, ("N",), sizes)
+        tol = finite_scalar("tol", tol, positive=True)
         n = np.linalg.norm(b, axis=1)
         if np.any(n == 0):
             raise InputError("obs.bearings", "non-zero unit vectors", f"zero vector at index {int(np.argmax(n == 0))}")
@@ -503,7 +516,11 @@ class ClosedFormDiagnostics:
     rotation from the reference frame; rotation_axes_deg: second singular value
     of the rotation-vector spread (rotation about a second axis).
     parallax_deg: median over points of the largest angle between two of its
-    rays.  Times in seconds.
+    rays.  n_observations: observations of the window (with an outlier stage,
+    the caller's count, inliers and outliers); n_outliers: how many of them the
+    outlier stage rejected; outlier_iterations: its re-solves;
+    outlier_threshold_px: its final threshold on the angular reprojection
+    error, pixel equivalents (NaN without the stage).  Times in seconds.
     """
 
     cond: float = float("nan")
@@ -518,6 +535,8 @@ class ClosedFormDiagnostics:
     n_points: int = 0
     n_frames: int = 0
     n_outliers: int = 0
+    outlier_iterations: int = 0
+    outlier_threshold_px: float = float("nan")
     t_integrate: float = 0.0
     t_build: float = 0.0
     t_solve: float = 0.0
@@ -533,7 +552,10 @@ class ClosedFormResult:
     estimated).  gyro_bias (3,) the gyroscope bias that was removed (zeros if none).
     point_ids (M,), points (M, 3) in RCS, m.  depths (N,) per observation in input
     order (lambda of eq. 1, > 0 in front), m.  inliers (N,) bool: observations
-    used (all True without an outlier stage).
+    used (all True without an outlier stage; with one, rejected observations
+    are False, their points may be absent from point_ids and their depths are
+    the informative ray distances documented in
+    :mod:`visfm_gtsam.closed_form.outliers`).
     ok/status/reason: ``ok`` is True only for ``Status.OK``; otherwise the
     numbers are the best the solver could do (NaN where nothing could be computed).
     """
