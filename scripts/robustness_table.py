@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Robustness of the closed form, as two markdown tables.
+"""Robustness of the closed form, as three markdown tables.
 
 1. Named bad and degenerate cases: what each input gets from the solvers
    (a status with its reason, or the InputError message), with the velocity
@@ -13,8 +13,11 @@
    Errors are means over the windows (velocity: relative, %; gravity: deg);
    times are the best of 3 calls per window, the time ratio the median over
    windows of (time with the stage) / (plain p2o time on the same window).
+3. The same contamination followed by Levenberg-Marquardt with the Cauchy
+   loss (every 6th window start): p2o with or without the outlier stage as
+   the seed, against LM from the clean window.
 
-    python scripts/robustness_table.py [--seed 0] [--skip-outliers]
+    python scripts/robustness_table.py [--seed 0] [--skip-outliers] [--skip-lm]
 """
 
 from __future__ import annotations
@@ -201,10 +204,53 @@ def outlier_experiment(seed: int):
     return lines
 
 
+def lm_experiment(seed: int, step: int = 6):
+    """Closed form (with / without the outlier stage) followed by LM with the Cauchy loss."""
+    from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
+
+    rng = np.random.default_rng(seed + 7)
+    seq = SimSequence(walking_trajectory(np.random.default_rng(seed + 1)), make_rig(stereo=True), duration=13.0,
+                      imu_rate=800.0)
+    cfg = RefineConfig(graph=GraphConfig(pixel_sigma=0.3), compute_marginals=False)
+    cases = [(0.1, "random"), (0.2, "random"), (0.1, "swap"), (0.2, "swap")]
+    acc = {k: {"v": [], "g": []} for k in ["clean"] + [(c, s) for c in cases for s in ("none", "iterative")]}
+    n_win = 0
+    for start in seq.window_starts(5, 3, step=step):
+        sw = seq.window(int(start), 5, 3, rng=rng, sigma_px=0.3)
+        if np.linalg.norm(sw.truth.v0) < 0.01:
+            continue
+        n_win += 1
+        rr = refine(sw.window, solve_p2o(sw.window, gates=NO_GATES), cfg, truth=sw.truth)
+        acc["clean"]["v"].append(100 * rr.trace[-1].v_err)
+        acc["clean"]["g"].append(rr.trace[-1].g_err_deg)
+        for frac, mode in cases:
+            w, _ = corrupt_tracks(sw.window, frac, rng, mode=mode)
+            for name, oc in (("none", None), ("iterative", OutlierConfig())):
+                seed_res = solve_p2o(w, gates=NO_GATES, outliers=oc)
+                rr = refine(w, seed_res, cfg, truth=sw.truth)
+                acc[((frac, mode), name)]["v"].append(100 * rr.trace[-1].v_err)
+                acc[((frac, mode), name)]["g"].append(rr.trace[-1].g_err_deg)
+    cv, cg = np.mean(acc["clean"]["v"]), np.mean(acc["clean"]["g"])
+    lines = [f"Closed form followed by Levenberg-Marquardt (Cauchy loss, pixel sigma 0.3 px, observations rejected by "
+             f"the outlier stage left out of the graph); {n_win} windows (seed {seed}), means; ratios to the clean run.",
+             "",
+             "| contamination | wrong matches | outlier stage | mean velocity error % | x clean | "
+             "mean gravity error deg | x clean |",
+             "|---|---|---|---|---|---|---|",
+             f"| 0 % | - | - | {cv:.2f} | 1.00 | {cg:.3f} | 1.00 |"]
+    for frac, mode in cases:
+        for name in ("none", "iterative"):
+            a = acc[((frac, mode), name)]
+            v, g = np.mean(a["v"]), np.mean(a["g"])
+            lines.append(f"| {100 * frac:.0f} % | {mode} | {name} | {v:.2f} | {v / cv:.2f} | {g:.3f} | {g / cg:.2f} |")
+    return lines
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-outliers", action="store_true", help="only the first table")
+    ap.add_argument("--skip-lm", action="store_true", help="without the closed form + LM table")
     args = ap.parse_args(argv)
     if numba_available():
         warm_up()
@@ -215,6 +261,10 @@ def main(argv=None) -> int:
     if not args.skip_outliers:
         print()
         for line in outlier_experiment(args.seed):
+            print(line)
+    if not args.skip_lm:
+        print()
+        for line in lm_experiment(args.seed):
             print(line)
     return 0
 
