@@ -38,3 +38,23 @@ def test_noise_free_estimate_is_exact_to_integration_error():
     est = estimate_gyro_bias(sw.window)
     assert np.linalg.norm(est.gyro_bias - bg) < 1e-4
     assert np.allclose(est.result.gyro_bias, est.gyro_bias)
+
+
+def test_real_euroc_imu_gyro_bias():
+    """Real V1_02 IMU (real noise, real ~0.078 rad/s bias) with tracks synthesised from its ground truth."""
+    from pathlib import Path
+
+    from visfm_gtsam.io import read_euroc
+    from visfm_gtsam.sim import euroc_window
+
+    d = read_euroc(Path(__file__).parent / "data" / "euroc_v102_imu_gt_40s")
+    for t0 in (10.0, 20.0, 30.0):
+        ew = euroc_window(d, t0, 21, rng=np.random.default_rng(int(t0)), sigma_px=0.5, subtract_acc_bias=True)
+        tr = ew.truth
+        est = estimate_gyro_bias(ew.window)
+        plain = solve_p2o(ew.window)
+        assert est.result.ok, est.result.reason
+        assert np.linalg.norm(est.gyro_bias - tr.gyro_bias) < 0.006, (est.gyro_bias, tr.gyro_bias)
+        assert np.linalg.norm(est.result.v0 - tr.v0) < 0.08 < np.linalg.norm(plain.v0 - tr.v0)
+        assert gravity_error_deg(est.result.g0, tr.g0) < 0.7 < gravity_error_deg(plain.g0, tr.g0)
+        assert est.n_solves <= 40
