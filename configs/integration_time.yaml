@@ -1,0 +1,29 @@
+# Fig. 3 of the paper: closed-form errors vs integration time (N_f = 1..9), sigma_u = 0.3 px.
+# Preset of `visfm experiment integration_time` (identical to the built-in defaults; a test checks it).
+# Units: s, m, m/s, px; IMU densities per sqrt(Hz); biases in gtsam sign (measured = true + bias).
+seed: 2024
+sequence: {seed: 1, speed: 1.0, duration: 13.0, gravity: 9.81}
+rig: {stereo: true, baseline: 0.1, focal: 460.0, fps: 30.0, row_time: 2.0833333333333333e-05}
+imu:
+  rate: 800.0
+  gyro_noise_density: 0.00016968
+  acc_noise_density: 0.002
+  gyro_random_walk: 1.9393e-05
+  acc_random_walk: 0.003
+  acc_bias: [0.0, 0.0, 0.0]
+  gyro_bias: [0.0, 0.0, 0.0]
+windows:
+  n_frames: 5
+  step: 8
+  min_speed: 0.01
+  n_points: 100
+  realisations: 50
+  reference: middle
+  strides: [1, 2, 3, 4, 5, 6, 7, 8, 9]
+noise: {sigma_px: 0.3}
+solvers:
+  names: [p2o, o2o]
+  gravity_constraint: [true, false]
+  acc_bias: false
+  gravity: 9.81
+  p2o_backend: numba
