@@ -223,3 +223,19 @@ def test_script_wrapper_is_the_same_command():
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "timing.py"), "--set", "timing.nope=1"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "valid keys of timing" in bad.stderr
+
+
+def test_publish_copies_summaries_and_builds_the_headline(tmp_path):
+    from visfm_gtsam.experiments.publish import headline_markdown, publish
+
+    runs = tmp_path / "runs"
+    for name in ("noise_sweep", "timing"):
+        exp, cfg = tiny(name)
+        run_experiment(exp, cfg, runs / name, jobs=1)
+    files = publish(runs, tmp_path / "docs")
+    names = {p.name for p in files}
+    assert {"noise_sweep.png", "timing.png", "noise_sweep_summary.csv", "noise_sweep_ratios.csv",
+            "timing_summary.csv", "timing_meta.json"} <= names
+    text = headline_markdown(runs, 0.3)
+    assert "sigma_u = 0.3 px" in text and "| on |" in text and "| off |" in text
+    assert "p2o-numba" in text and "Run times" in text

@@ -16,7 +16,8 @@
 4. Metrics (:mod:`visfm_gtsam.metrics`): relative velocity error (%), gravity
    direction error (deg), point error normalised by the point's distance (%;
    mean over the window's points), accelerometer bias error (m/s^2, only
-   when estimated).
+   when estimated); also the signed relative speed error
+   ``|v0| / |v0_true| - 1`` (%), which shows a scale bias.
 5. Report: ``summary.csv`` (mean and median per setting x solver x
    constraint), ``summary_ratios.csv`` (p2o / o2o ratio of the means) and one
    PNG with a panel per metric against the swept value.
@@ -224,7 +225,8 @@ ACCURACY_COLUMNS: tuple[tuple[str, type], ...] = (
     ("task", str), ("window_id", int), ("t0", float), ("speed", float), ("realisation", int), ("seed", int),
     ("sigma_px", float), ("n_frames", int), ("stride", int), ("integration_time", float),
     ("solver", str), ("backend", str), ("gravity_constraint", bool), ("acc_bias", bool),
-    ("status", str), ("v_err_pct", float), ("g_err_deg", float), ("p_err_pct", float), ("bias_err", float),
+    ("status", str), ("v_err_pct", float), ("speed_err_pct", float), ("g_err_deg", float), ("p_err_pct", float),
+    ("bias_err", float),
     ("n_obs", int), ("n_points", int),
     ("t_integrate_ms", float), ("t_build_ms", float), ("t_solve_ms", float), ("t_total_ms", float),
 )
@@ -271,6 +273,8 @@ def error_row(res, truth, acc_bias: bool) -> dict:
     return {
         "status": str(res.status),
         "v_err_pct": 100.0 * velocity_error(res.v0, truth.v0) if finite else float("nan"),
+        "speed_err_pct": 100.0 * (float(np.linalg.norm(res.v0)) / max(float(np.linalg.norm(truth.v0)), 1e-12) - 1.0)
+        if finite else float("nan"),
         "g_err_deg": gravity_error_deg(res.g0, truth.g0) if finite else float("nan"),
         "p_err_pct": 100.0 * float(np.mean(pe)) if finite and pe.size and np.all(np.isfinite(pe)) else float("nan"),
         "bias_err": bias_error(res.acc_bias, truth.acc_bias) if acc_bias and finite else float("nan"),
@@ -307,6 +311,8 @@ def execute_accuracy(task: AccuracyTask) -> list[dict]:
 
 METRICS = (("v_err_pct", "velocity error (%)"), ("g_err_deg", "gravity direction error (deg)"),
            ("p_err_pct", "point error / depth (%)"), ("bias_err", "acc. bias error (m/s^2)"))
+#: summarised too, not plotted: signed relative speed error (scale bias), %
+SIGNED = (("speed_err_pct", "signed speed error (%)"),)
 
 
 def _stats(values: np.ndarray) -> tuple[float, float]:
@@ -333,7 +339,7 @@ def summarise_accuracy(cfg, rows: list[dict]) -> tuple[list[dict], list[dict]]:
                        "windows": len({r["window_id"] for r in g}), "n": len(g),
                        "n_not_ok": sum(r["status"] != "ok" for r in g),
                        "n_nan": int(sum(not math.isfinite(r["v_err_pct"]) for r in g))}
-                for m, _ in METRICS:
+                for m, _ in METRICS + SIGNED:
                     mean, med = _stats(np.array([r[m] for r in g], float))
                     out[f"{m}_mean"], out[f"{m}_median"] = mean, med
                 summary.append(out)
@@ -366,7 +372,8 @@ def report_accuracy(cfg, rows: list[dict], folder: Path, *, name: str, title: st
         files.append(write_csv(folder / "summary_ratios.csv", ratios))
     metrics = [m for m in METRICS if m[0] != "bias_err" or cfg.solvers.acc_bias]
     n_win = max((o["windows"] for o in summary), default=0)
-    sub = (f"{cfg.windows.n_frames} {'stereo' if cfg.rig.stereo else 'mono'} frames, "
+    sub = (f"{cfg.windows.n_frames} {'stereo' if cfg.rig.stereo else 'mono'} "
+           f"{'rolling' if cfg.rig.row_time > 0 else 'global'}-shutter frames, "
            + (f"N_f = {cfg.windows.stride}" if isinstance(cfg, NoiseSweepConfig) else f"sigma_u = {cfg.noise.sigma_px:g} px")
            + f", {n_win} windows x {cfg.windows.realisations} realisations, IMU {cfg.imu.rate:g} Hz"
            + (f", acc. bias {list(cfg.imu.acc_bias)} m/s^2" if any(cfg.imu.acc_bias) else ""))

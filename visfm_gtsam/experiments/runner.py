@@ -211,7 +211,7 @@ def run_experiment(exp: Experiment, cfg, out: str | Path, *, jobs: int | None = 
             old = json.loads(meta_path.read_text())
             history = old.get("history", []) + [{k: old.get(k) for k in
                                                  ("start_time", "end_time", "wall_time_s", "tasks_computed",
-                                                  "jobs", "pool")}]
+                                                  "jobs", "pool", "loadavg_start", "loadavg_end")}]
         except (OSError, ValueError):  # pragma: no cover - an unreadable old meta is replaced
             history = []
     meta = {

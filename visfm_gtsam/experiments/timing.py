@@ -207,8 +207,9 @@ def report_timing(cfg: TimingConfig, rows: list[dict], folder: Path) -> list[Pat
 
     summary = summarise_timing(cfg, rows)
     files = [write_csv(folder / "summary.csv", summary)]
-    title = (f"closed-form time per window (median of {cfg.timing.repeats} interleaved rounds, then over windows); "
+    title = (f"closed-form time per window (median of {cfg.timing.repeats} interleaved rounds, then over windows)\n"
              f"N_f = {cfg.windows.stride}, {cfg.windows.n_points} grid points, IMU {cfg.imu.rate:g} Hz, "
+             f"{'rolling' if cfg.rig.row_time > 0 else 'global'} shutter, "
              f"|g0| {'constrained' if cfg.timing.gravity_constraint else 'free'}")
     files.append(plot_timing(summary, folder / "timing.png", title=title))
     return files
