@@ -8,7 +8,8 @@
 2. Values are coerced to the field's annotated type: ``bool``, ``int``,
    ``float``, ``str``, an ``Enum`` (by value), ``X | None``, ``tuple[X, ...]``
    (a scalar becomes a 1-tuple), fixed-length ``tuple[X, Y, Z]`` and nested
-   dataclasses.  Range checks live in each dataclass's ``__post_init__``.
+   dataclasses.  A float field also takes a numeric string (YAML 1.1 reads
+   ``1e-5`` without a dot as text).  Range checks live in each dataclass's ``__post_init__``.
 3. :func:`apply_overrides` applies ``section.field=value`` strings; the value is
    parsed as YAML (``0.2``, ``[0, 0.1]``, ``true``) except for ``str`` and enum
    fields, which take the text as is.
@@ -113,6 +114,11 @@ def coerce(value, tp, where: str):
             return int(value)
         raise ConfigError(where, "an integer", _describe(value))
     if tp is float:
+        if isinstance(value, str):  # YAML 1.1 reads "1e-5" (no dot) as a string
+            try:
+                return float(value)
+            except ValueError:
+                raise ConfigError(where, "a number", _describe(value)) from None
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(where, "a number", _describe(value))
         return float(value)
