@@ -43,7 +43,10 @@ def plot_accuracy(summary: list[dict], path: Path, *, x: str, x_label: str, metr
         ax.set_xlabel(x_label)
         ax.set_ylabel(f"mean {label}")
         ax.grid(True, alpha=0.3)
-        ax.set_ylim(bottom=0)
+        if m == "bias_err":  # spans orders of magnitude for short windows
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(bottom=0)
     axes[0].legend(fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()

@@ -26,6 +26,7 @@ DEFAULT_RUNS = {
     "noise_sweep_bias": "Fig. 2 with accelerometer bias, 9x9 solvers",
     "integration_time_bias": "Fig. 3 with accelerometer bias, 9x9 solvers",
     "noise_sweep_global_shutter": "Fig. 2, global shutter (rig.row_time=0)",
+    "noise_sweep_bias_no_gyro_noise": "Fig. 2 with accelerometer bias, 9x9 solvers, no gyroscope noise",
     "timing": "Table II timing",
 }
 
