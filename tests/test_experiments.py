@@ -171,6 +171,8 @@ def test_set_overrides_are_coerced_to_the_field_type():
     assert cfg.noise.sigma_px == (0.2,) and isinstance(cfg.noise.sigma_px[0], float)
     assert cfg.windows.step == 8 and cfg.rig.stereo is False and cfg.seed == 3
     assert cfg.solvers.names == (SolverName.P2O,) and cfg.imu.acc_bias == (0.1, 0.0, -0.1)
+    cfg = apply_overrides(NoiseSweepConfig(), ["imu.gyro_noise_density=1e-5", "imu.gyro_bias=[1e-5, 0, 0]"])
+    assert cfg.imu.gyro_noise_density == 1e-5 and cfg.imu.gyro_bias == (1e-5, 0.0, 0.0)
     cfg = apply_overrides(IntegrationTimeConfig(), ["noise.sigma_px=0.2", "windows.strides=[2,4]"])
     assert cfg.noise.sigma_px == 0.2 and cfg.windows.strides == (2, 4)
 
@@ -179,6 +181,7 @@ def test_set_overrides_are_coerced_to_the_field_type():
     ("windows.stepp=3", "valid keys of windows: n_frames"),
     ("nope.x=1", "valid keys: seed"),
     ("windows.step=abc", "windows.step: expected an integer"),
+    ("imu.rate=fast", "imu.rate: expected a number"),
     ("windows.step=2.5", "windows.step: expected an integer"),
     ("rig.stereo=maybe", "rig.stereo: expected true or false"),
     ("solvers.names=[p2o, p3o]", "one of 'p2o', 'o2o'"),
@@ -239,3 +242,39 @@ def test_publish_copies_summaries_and_builds_the_headline(tmp_path):
     text = headline_markdown(runs, 0.3)
     assert "sigma_u = 0.3 px" in text and "| on |" in text and "| off |" in text
     assert "p2o-numba" in text and "Run times" in text
+
+
+def test_biased_p2o_is_the_dense_least_squares_of_eq5():
+    """The large 9x9 errors of the bias sweeps belong to the model: p2o equals the dense solve of eq. (5)."""
+    from visfm_gtsam import solve_p2o
+    from visfm_gtsam.experiments.scene import build_sequence, simulate
+    from visfm_gtsam.kinematics import ImuKinematics
+
+    cfg = get_experiment("noise_sweep_bias").defaults()
+    seq = build_sequence(cfg.sequence, cfg.rig, cfg.imu)
+    sw = simulate(seq, cfg.imu, 100, 5, 3, task_seed=realisation_seed(cfg.seed, 100, 0), sigma_px=0.3,
+                  n_points=40, reference=cfg.windows.reference)
+    w, o = sw.window, sw.window.obs
+    k = ImuKinematics(w.imu, w.t0, w.t_end, backend="numpy").at(o.t)
+    R_ic = np.stack([w.rig[c].R_imu_cam for c in o.cam])
+    p_ic = np.stack([w.rig[c].p_imu_cam for c in o.cam])
+    u = np.column_stack([o.xy, np.ones(len(o))])
+    q = np.einsum("nij,njk,nk->ni", k.R, R_ic, u / np.linalg.norm(u, axis=1)[:, None])
+    _, pinv = np.unique(o.point_id, return_inverse=True)
+    n, m = len(o), pinv.max() + 1
+    # rows: dt v0 + dt^2/2 g0 - B b_a - m_j + lambda q = -S - R p_imu_cam  (gtsam bias sign)
+    A = np.zeros((n, 3, 9 + 3 * m + n))
+    idx = np.arange(3)
+    A[:, idx, idx] = k.dt[:, None]
+    A[:, idx, 3 + idx] = 0.5 * k.dt[:, None] ** 2
+    A[:, :, 6:9] = -k.B
+    rows = np.arange(n)
+    for j in range(3):
+        A[rows, j, 9 + 3 * pinv + j] = -1.0
+    A[rows, :, 9 + 3 * m + rows] = q
+    rhs = -k.S - np.einsum("nij,nj->ni", k.R, p_ic)
+    x = np.linalg.lstsq(A.reshape(3 * n, -1), rhs.reshape(-1), rcond=None)[0]
+    for backend in ("numpy", "numba"):
+        r = solve_p2o(w, acc_bias=True, gravity=None, backend=backend)
+        assert np.allclose(r.v0, x[0:3], atol=1e-7) and np.allclose(r.g0, x[3:6], atol=1e-6)
+        assert np.allclose(r.acc_bias, x[6:9], atol=1e-6)
