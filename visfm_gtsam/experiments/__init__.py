@@ -6,13 +6,13 @@ them and a run folder with a tidy CSV, summaries, figures, the resolved config
 and meta.json (:mod:`.runner`).  Run them with ``visfm experiment NAME`` or
 ``python scripts/NAME.py``.
 
-=======================  ====================================================
-``noise_sweep``          Fig. 2: errors vs pixel noise sigma_u (N_f = 3)
-``integration_time``     Fig. 3: errors vs integration time (sigma_u = 0.3 px)
-``noise_sweep_bias``     Fig. 2 with an accelerometer bias, 9x9 solvers
-``integration_time_bias`` Fig. 3 with an accelerometer bias, 9x9 solvers
-``timing``               Table II: p2o vs o2o time, 5 and 7 stereo frames
-=======================  ====================================================
+=========================  ==================================================
+``noise_sweep``            Fig. 2: errors vs pixel noise sigma_u (N_f = 3)
+``integration_time``       Fig. 3: errors vs integration time (sigma_u = 0.3 px)
+``noise_sweep_bias``       Fig. 2 with an accelerometer bias, 9x9 solvers
+``integration_time_bias``  Fig. 3 with an accelerometer bias, 9x9 solvers
+``timing``                 Table II: p2o vs o2o time, 5 and 7 stereo frames
+=========================  ==================================================
 """
 
 from __future__ import annotations

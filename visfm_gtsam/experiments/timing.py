@@ -140,7 +140,7 @@ def execute_timing(task: TimingTask) -> list[dict]:
     _ensure_warm()
     cfg = task.cfg
     seq = build_sequence(cfg.sequence, cfg.rig, cfg.imu)
-    seed = realisation_seed(cfg.seed, task.window_id, task.n_frames)
+    seed = realisation_seed(cfg.seed, task.window_id, task.n_frames)  # one realisation per window and size
     sw = simulate(seq, cfg.imu, task.window_id, task.n_frames, cfg.windows.stride, task_seed=seed,
                   sigma_px=cfg.noise.sigma_px, n_points=cfg.windows.n_points, reference=cfg.windows.reference)
     spec = cfg.timing
