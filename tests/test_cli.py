@@ -69,3 +69,24 @@ def test_vio_outputs_tum_csv_and_plots(tmp_path, capsys):
 def test_console_script_runs_and_help():
     r = subprocess.run([sys.executable, "-m", "visfm_gtsam.cli", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "demo" in r.stdout and "init" in r.stdout and "vio" in r.stdout
+
+
+def test_vio_config_preset_equals_defaults_and_overrides(tmp_path):
+    from pathlib import Path
+
+    from visfm_gtsam import ConfigError
+    from visfm_gtsam.demo import load_vio_config
+    from visfm_gtsam.pipeline import VioConfig
+
+    preset = Path(__file__).resolve().parent.parent / "configs" / "vio.yaml"
+    assert load_vio_config(preset) == VioConfig()
+    cfg = load_vio_config(preset, ["smoother.pixel_sigma=0.7", "policy.window_frames=12"])
+    assert cfg.smoother.pixel_sigma == 0.7 and cfg.policy.window_frames == 12
+    with pytest.raises(ConfigError, match="valid keys of smoother"):
+        load_vio_config(None, ["smoother.pixel_sgima=1"])
+
+
+def test_vio_bad_override_is_exit_2(capsys):
+    assert main(["vio", "--set", "smoother.kf_max_dt=-1", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "kf_max_dt" in err[0]

@@ -23,17 +23,12 @@ __all__ = ["run_demo", "run_vio_command", "synthetic_table", "load_vio_config"]
 
 def load_vio_config(config_file=None, overrides=()):
     """VioConfig from an optional YAML file and ``key=value`` overrides."""
+    from .config import load_config
     from .pipeline import VioConfig
 
-    cfg = VioConfig()
     if config_file is None and not overrides:
-        return cfg
-    from .config import apply_overrides, from_mapping, load_yaml
-    if config_file is not None:
-        cfg = from_mapping(VioConfig, load_yaml(Path(config_file)), where=str(config_file))
-    if overrides:
-        cfg = apply_overrides(cfg, list(overrides))
-    return cfg
+        return VioConfig()
+    return load_config(VioConfig, config_file, list(overrides))
 
 
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,

@@ -23,7 +23,7 @@ from functools import partial
 from ..errors import ConfigError
 from .accuracy import (ACCURACY_COLUMNS, IntegrationTimeConfig, NoiseSweepConfig, accuracy_tasks, describe_windows,
                        execute_accuracy, report_accuracy)
-from .config import apply_overrides, dump_yaml, from_mapping, load_config, to_mapping
+from ..config import apply_overrides, dump_yaml, from_mapping, load_config, to_mapping
 from .runner import Experiment, RunResult, read_results, run_experiment
 from .timing import TIMING_COLUMNS, TimingConfig, execute_timing, report_timing, timing_tasks
 

@@ -55,7 +55,7 @@ def _list() -> str:
 def run(args: argparse.Namespace) -> int:
     """Run ``args.name``; returns an exit code.  Caller mistakes raise :class:`ConfigError`."""
     from . import EXPERIMENTS, get_experiment
-    from .config import dump_yaml, load_config
+    from ..config import dump_yaml, load_config
     from .runner import run_experiment
 
     if args.list:

@@ -38,7 +38,7 @@ from typing import Callable, Sequence
 
 from .. import __version__
 from ..errors import ConfigError
-from .config import dump_yaml, from_mapping, load_yaml, to_mapping
+from ..config import dump_yaml, from_mapping, load_yaml, to_mapping
 from .executor import default_jobs, open_pool
 
 __all__ = ["Experiment", "RunResult", "run_experiment", "read_results", "RESULTS", "CONFIG", "META"]

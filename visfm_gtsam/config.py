@@ -1,4 +1,4 @@
-"""Experiment configs: frozen dataclasses <-> YAML mappings <-> ``--set`` overrides.
+"""Configs: frozen dataclasses <-> YAML mappings <-> ``--set`` overrides (experiments, ``visfm vio --config``).
 
 1. :func:`from_mapping` builds a config dataclass from a ``yaml.safe_load``
    mapping.  Nested mappings become the nested dataclasses named by the field
@@ -28,7 +28,7 @@ from typing import Any, Mapping, Sequence
 
 import yaml
 
-from ..errors import ConfigError
+from .errors import ConfigError
 
 __all__ = ["from_mapping", "to_mapping", "dump_yaml", "load_yaml", "apply_overrides", "load_config",
            "field_types"]
