@@ -25,6 +25,7 @@ TINY = {
     "integration_time": ["windows.step=150", "windows.realisations=2", "windows.strides=[1, 3]"],
     "integration_time_bias": ["windows.step=150", "windows.realisations=2", "windows.strides=[3]"],
     "timing": ["windows.step=150", "timing.repeats=1", "windows.n_points=60"],
+    "lm_iterations": ["windows.step=150", "windows.realisations=1", "lm.max_iterations=4", "windows.n_points=40"],
 }
 ERROR_COLUMNS = ("v_err_pct", "g_err_deg", "p_err_pct", "bias_err")
 
@@ -74,6 +75,8 @@ def test_smoke_every_experiment(name, tmp_path):
         with (tmp_path / name / "summary.csv").open() as fh:
             summ = list(csv.DictReader(fh))
         assert all(float(s["o2o_over_total_median"]) > 0 for s in summ)
+    elif name == "lm_iterations":
+        assert (tmp_path / name / "summary_iterations.csv").is_file()
     else:
         assert (tmp_path / name / "summary_ratios.csv").is_file()
 
@@ -278,3 +281,26 @@ def test_biased_p2o_is_the_dense_least_squares_of_eq5():
         r = solve_p2o(w, acc_bias=True, gravity=None, backend=backend)
         assert np.allclose(r.v0, x[0:3], atol=1e-7) and np.allclose(r.g0, x[3:6], atol=1e-6)
         assert np.allclose(r.acc_bias, x[6:9], atol=1e-6)
+
+
+def test_lm_iterations_rows_start_at_the_closed_form(tmp_path):
+    """Iteration 0 of every LM curve is the closed-form solve of the same realisation; padded rows repeat the end."""
+    from visfm_gtsam import NO_GATES, solve_p2o
+    from visfm_gtsam.experiments.scene import build_sequence, simulate
+    from visfm_gtsam.metrics import velocity_error
+
+    exp, cfg = tiny("lm_iterations")
+    run_experiment(exp, cfg, tmp_path / "lm", jobs=1)
+    rows = read_results(tmp_path / "lm" / "results.csv", exp.columns)
+    r0 = next(r for r in rows if r["solver"] == "p2o" and r["iteration"] == 0 and not r["gyro_bias_estimated"])
+    seq = build_sequence(cfg.sequence, cfg.rig, cfg.imu)
+    sw = simulate(seq, cfg.imu, r0["window_id"], cfg.windows.n_frames, cfg.windows.stride, task_seed=r0["seed"],
+                  sigma_px=cfg.noise.sigma_px, n_points=cfg.windows.n_points, reference=cfg.windows.reference)
+    assert abs(100 * velocity_error(solve_p2o(sw.window, gates=NO_GATES).v0, sw.truth.v0) - r0["v_err_pct"]) < 1e-9
+    curve = sorted((r for r in rows if r["task"] == r0["task"] and r["solver"] == "p2o"
+                    and not r["gyro_bias_estimated"] and r["realisation"] == 0), key=lambda r: r["iteration"])
+    errs = [r["error"] for r in curve]
+    assert all(b <= a * (1 + 1e-12) for a, b in zip(errs, errs[1:]))  # LM never increases the error
+    with (tmp_path / "lm" / "summary_iterations.csv").open() as fh:
+        counts = list(csv.DictReader(fh))
+    assert {c["solver"] for c in counts} == {"p2o", "o2o"} and "v_err_pct_to_floor" in counts[0]

@@ -1,4 +1,4 @@
-"""Reproducible closed-form experiments of the paper (Sec. VI-B, Figs. 2-3, Table II).
+"""Reproducible experiments of the paper (Sec. VI-B/C, Figs. 2-4, Table II).
 
 Each experiment is a config dataclass (presets in ``configs/<name>.yaml``, equal
 to the defaults here), a list of independent seeded tasks, a parallel run over
@@ -24,12 +24,13 @@ from ..errors import ConfigError
 from .accuracy import (ACCURACY_COLUMNS, IntegrationTimeConfig, NoiseSweepConfig, accuracy_tasks, describe_windows,
                        execute_accuracy, report_accuracy)
 from ..config import apply_overrides, dump_yaml, from_mapping, load_config, to_mapping
+from .refinement import LM_COLUMNS, LmIterationsConfig, describe_lm, execute_lm, lm_tasks, report_lm
 from .runner import Experiment, RunResult, read_results, run_experiment
 from .timing import TIMING_COLUMNS, TimingConfig, execute_timing, report_timing, timing_tasks
 
 __all__ = ["EXPERIMENTS", "get_experiment", "Experiment", "RunResult", "run_experiment", "read_results",
            "load_config", "apply_overrides", "from_mapping", "to_mapping", "dump_yaml", "NoiseSweepConfig",
-           "IntegrationTimeConfig", "TimingConfig", "ACC_BIAS_DEFAULT"]
+           "IntegrationTimeConfig", "TimingConfig", "LmIterationsConfig", "ACC_BIAS_DEFAULT"]
 
 #: Accelerometer bias of the bias experiments (gtsam sign: measured = true + bias), m/s^2.
 ACC_BIAS_DEFAULT = (0.1, -0.1, 0.1)
@@ -58,6 +59,9 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment(name="timing", title="Table II: closed-form build-and-solve time", config_cls=TimingConfig,
                defaults=TimingConfig, tasks=timing_tasks, execute=execute_timing, columns=TIMING_COLUMNS,
                report=report_timing, default_jobs=1),
+    Experiment(name="lm_iterations", title="Fig. 4: errors per LM iteration", config_cls=LmIterationsConfig,
+               defaults=LmIterationsConfig, tasks=lm_tasks, execute=execute_lm, columns=LM_COLUMNS,
+               report=report_lm, describe=describe_lm),
 )}
 
 

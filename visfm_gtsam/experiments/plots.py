@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_accuracy", "plot_timing"]
+__all__ = ["plot_accuracy", "plot_timing", "plot_iterations"]
 
 COLORS = {"p2o": "#1f5fbf", "o2o": "#d0342c", "p2o-numba": "#1f5fbf", "p2o-numpy": "#7fa7e6"}
 
@@ -78,6 +78,30 @@ def plot_timing(summary: list[dict], path: Path, *, title: str) -> Path:
                      fontsize=9)
         ax.set_ylabel("median time per window (ms)")
         ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend(fontsize=8, frameon=False)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    return Path(path)
+
+
+def plot_iterations(summary: list[dict], path: Path, *, metrics, title: str) -> Path:
+    """One panel per metric: mean error against the LM iteration (0 = closed form); p2o / o2o seeds,
+    gyroscope bias held (solid) or estimated (dashed)."""
+    fig = _figure(4.0 * len(metrics), 3.6)
+    axes = np.atleast_1d(fig.subplots(1, len(metrics)))
+    curves = list(dict.fromkeys((r["solver"], r["gyro_bias_estimated"]) for r in summary))
+    for ax, (m, label) in zip(axes, metrics):
+        for solver, est in curves:
+            sel = sorted((r for r in summary if r["solver"] == solver and r["gyro_bias_estimated"] == est),
+                         key=lambda r: r["iteration"])
+            ax.plot([r["iteration"] for r in sel], [r[f"{m}_mean"] for r in sel], color=COLORS.get(solver),
+                    linestyle="--" if est else "-", marker="s" if est else "o", markersize=3.0, linewidth=1.3,
+                    label=f"{solver} seed{', b_g estimated' if est else ''}")
+        ax.set_xlabel("LM iteration (0 = closed form)")
+        ax.set_ylabel(f"mean {label}")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
     axes[0].legend(fontsize=8, frameon=False)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
