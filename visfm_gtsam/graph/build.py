@@ -49,14 +49,14 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from .._checks import finite_scalar
+from .._checks import describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..lie import so3_exp
 from ..types import ClosedFormResult, Window
 
 __all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
-           "preintegrate", "make_preintegration_params"]
+           "preintegrate", "make_preintegration_params", "check_bool"]
 
 
 @dataclass(frozen=True)
@@ -116,6 +116,20 @@ class GraphConfig:
             raise InputError("graph.min_track_length", "an integer >= 2", repr(self.min_track_length))
         if not isinstance(self.imu, ImuNoiseModel):
             raise InputError("graph.imu", "an ImuNoiseModel", type(self.imu).__name__)
+        for name in ("estimate_gyro_bias", "estimate_acc_bias"):
+            check_bool(f"graph.{name}", getattr(self, name))
+        if self.include is not None:
+            inc = np.asarray(self.include) if not isinstance(self.include, (str, bytes)) else None
+            if inc is None or inc.dtype != bool or inc.ndim != 1:
+                raise InputError("graph.include", "None or a 1-D boolean mask over the window's observations",
+                                 describe(self.include))
+
+
+def check_bool(name: str, value) -> bool:
+    """A flag must be a bool (``"no"`` or ``1`` are caller mistakes, not truthy values)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(name, "True or False", describe(value))
+    return bool(value)
 
 
 @dataclass(eq=False)
@@ -142,7 +156,9 @@ class WindowGraph:
 
 def gravity_aligned_rotation(g0: np.ndarray) -> np.ndarray:
     """R_w_rcs (3, 3) with R g0 = [0, 0, -|g0|] and the RCS yaw (W x = RCS x projected)."""
-    g = np.asarray(g0, dtype=float)
+    g = float_array("g0", g0, (3,))
+    if not np.linalg.norm(g) > 0:
+        raise InputError("g0", "a non-zero gravity vector", f"{g}")
     up = -g / np.linalg.norm(g)
     ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = ref - up * (ref @ up)
@@ -180,16 +196,17 @@ def preintegrate(imu, t_a: float, t_b: float, params, bias: gtsam.imuBias.Consta
     return pim
 
 
-def _seed_states(window: Window, seed: ClosedFormResult, times: np.ndarray):
-    """R (n,3,3), p (n,3), v (n,3) of the IMU in the RCS at absolute times from the closed form."""
+def _seed_states(window: Window, seed: dict, times: np.ndarray):
+    """R (n,3,3), p (n,3), v (n,3) of the IMU in the RCS at absolute times from the closed form
+    (``seed``: the validated arrays of :func:`_check_seed`)."""
     t_end = max(float(times.max()), window.t_end)
-    kin = ImuKinematics(window.imu, window.t0, t_end, gyro_bias=seed.gyro_bias)
+    kin = ImuKinematics(window.imu, window.t0, t_end, gyro_bias=seed["gyro_bias"])
     terms = kin.at(times)
     dt = terms.dt
-    ba = seed.acc_bias
-    p = dt[:, None] * seed.v0 + 0.5 * (dt * dt)[:, None] * seed.g0 + terms.S - terms.B @ ba
+    ba, v0, g0 = seed["acc_bias"], seed["v0"], seed["g0"]
+    p = dt[:, None] * v0 + 0.5 * (dt * dt)[:, None] * g0 + terms.S - terms.B @ ba
     Vy, VR = kin.velocity_terms(times)
-    v = seed.v0 + dt[:, None] * seed.g0 + Vy - VR @ ba
+    v = v0 + dt[:, None] * g0 + Vy - VR @ ba
     return terms.R, p, v, kin
 
 
@@ -209,6 +226,46 @@ def _parallax_ok(obs, R_ob, rig, mask, min_deg) -> np.ndarray:
     return np.degrees(2.0 * spread[inv]) >= min_deg
 
 
+def _check_seed(window: Window, seed: ClosedFormResult) -> dict:
+    """The seed's arrays, validated against the window (shapes, finiteness, one depth per observation).
+
+    Returns v0, g0, acc_bias, gyro_bias (3,), point_ids (M,) sorted, points (M, 3), depths (N,), inliers (N,)
+    or None.  A seed solved on another window, or edited by hand into an inconsistent state, is a caller
+    mistake (InputError), not a failed refinement.
+    """
+    out = {}
+    for name in ("v0", "g0", "acc_bias", "gyro_bias"):
+        v = float_array(f"seed.{name}", getattr(seed, name), (3,), finite=False)
+        if not np.all(np.isfinite(v)):
+            raise InputError(f"seed.{name}", "finite values (a solved closed form)", f"{v}")
+        out[name] = v
+    if not np.linalg.norm(out["g0"]) > 1e-6:
+        raise InputError("seed.g0", "a non-zero gravity vector (its norm is the graph's |g|)", f"{out['g0']}")
+    t0 = finite_scalar("seed.t0", seed.t0)
+    if abs(t0 - window.t0) > 1e-9:
+        raise InputError("seed.t0", f"the window's t0 {window.t0!r}", repr(t0))
+    sizes: dict = {}
+    ids = int_array("seed.point_ids", seed.point_ids, ("M",), sizes)
+    pts = float_array("seed.points", seed.points, ("M", 3), sizes, finite=False)
+    uniq, first = np.unique(ids, return_index=True)
+    if uniq.shape[0] != ids.shape[0]:
+        raise InputError("seed.point_ids", "distinct point ids", f"{ids.shape[0] - uniq.shape[0]} repeated id(s)")
+    out["point_ids"], out["points"] = uniq, pts[first]
+    N = len(window.obs)
+    if np.shape(seed.depths) != (N,):
+        raise InputError("seed.depths", f"one depth per window observation, shape ({N},) (a seed solved on this "
+                         "window)", f"shape {np.shape(seed.depths)}")
+    out["depths"] = float_array("seed.depths", seed.depths, (N,), finite=False)
+    inl = seed.inliers
+    if inl is not None:
+        inl = np.asarray(inl)
+        if inl.dtype != bool or inl.shape != (N,):
+            raise InputError("seed.inliers", f"None or a boolean mask of shape ({N},) (the seed's window)",
+                             describe(seed.inliers))
+    out["inliers"] = inl
+    return out
+
+
 def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = GraphConfig()) -> WindowGraph:
     """Factor graph and initial values for ``window`` seeded by ``seed`` (see module doc)."""
     if not isinstance(window, Window):
@@ -217,19 +274,15 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
         raise InputError("seed", "a ClosedFormResult", type(seed).__name__)
     if not isinstance(config, GraphConfig):
         raise InputError("config", "a GraphConfig", type(config).__name__)
-    for name in ("v0", "g0", "acc_bias", "gyro_bias"):
-        if not np.all(np.isfinite(getattr(seed, name))):
-            raise InputError(f"seed.{name}", "finite values (a solved closed form)", f"{getattr(seed, name)}")
-    if abs(seed.t0 - window.t0) > 1e-9:
-        raise InputError("seed.t0", f"the window's t0 {window.t0!r}", repr(seed.t0))
     obs = window.obs
     N = len(obs)
-    gamma = float(np.linalg.norm(seed.g0))
-    R_w_rcs = gravity_aligned_rotation(seed.g0)
+    s = _check_seed(window, seed)
+    gamma = float(np.linalg.norm(s["g0"]))
+    R_w_rcs = gravity_aligned_rotation(s["g0"])
     # keyframes: distinct frame start times (never before t0)
     kf_times = np.unique(np.maximum(obs.frame_t, window.t0))
     obs_kf = np.searchsorted(kf_times, np.maximum(obs.frame_t, window.t0))
-    R_all, p_all, v_all, kin = _seed_states(window, seed, np.concatenate([kf_times, obs.t]))
+    R_all, p_all, v_all, kin = _seed_states(window, s, np.concatenate([kf_times, obs.t]))
     K = kf_times.shape[0]
     R_kf, p_kf, v_kf = R_all[:K], p_all[:K], v_all[:K]
     R_ob, p_ob = R_all[K:], p_all[K:]
@@ -240,18 +293,19 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
         if inc.shape != (N,) or inc.dtype != bool:
             raise InputError("graph.include", f"a boolean mask of shape ({N},)", f"{inc.dtype} {inc.shape}")
         mask &= inc
-    if seed.inliers is not None and seed.inliers.shape == (N,):
-        mask &= seed.inliers
-    pidx = np.searchsorted(seed.point_ids, obs.point_id)
-    pidx = np.clip(pidx, 0, max(seed.point_ids.shape[0] - 1, 0))
-    known = seed.point_ids.shape[0] > 0
-    known_ok = (seed.point_ids[pidx] == obs.point_id) if known else np.zeros(N, dtype=bool)
+    if s["inliers"] is not None:
+        mask &= s["inliers"]
+    seed_ids, seed_pts, depths = s["point_ids"], s["points"], s["depths"]
+    pidx = np.searchsorted(seed_ids, obs.point_id)
+    pidx = np.clip(pidx, 0, max(seed_ids.shape[0] - 1, 0))
+    known = seed_ids.shape[0] > 0
+    known_ok = (seed_ids[pidx] == obs.point_id) if known else np.zeros(N, dtype=bool)
     mask &= known_ok
-    pts_finite = np.all(np.isfinite(seed.points), axis=1) if known else np.zeros(0, dtype=bool)
+    pts_finite = np.all(np.isfinite(seed_pts), axis=1) if known else np.zeros(0, dtype=bool)
     mask &= pts_finite[pidx] if known else False
-    mask &= np.isfinite(seed.depths) & (seed.depths > 0)
+    mask &= np.isfinite(depths) & (depths > 0)
     # a landmark with a non-positive seed depth anywhere is dropped entirely
-    bad_pts = np.unique(obs.point_id[~(np.isfinite(seed.depths) & (seed.depths > 0)) & known_ok])
+    bad_pts = np.unique(obs.point_id[~(np.isfinite(depths) & (depths > 0)) & known_ok])
     mask &= ~np.isin(obs.point_id, bad_pts)
     ids, inv, counts = np.unique(np.where(mask, obs.point_id, np.iinfo(np.int64).min), return_inverse=True,
                                  return_counts=True)
@@ -264,7 +318,7 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
     R_wb = R_w_rcs @ R_kf
     p_w = p_kf @ R_w_rcs.T
     v_w = v_kf @ R_w_rcs.T
-    bias0 = gtsam.imuBias.ConstantBias(np.asarray(seed.acc_bias, float), np.asarray(seed.gyro_bias, float))
+    bias0 = gtsam.imuBias.ConstantBias(s["acc_bias"], s["gyro_bias"])
     for i in range(K):
         values.insert(X(i), gtsam.Pose3(gtsam.Rot3(R_wb[i]), p_w[i]))
         values.insert(V(i), v_w[i])
@@ -288,9 +342,9 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
         np.array([s_acc] * 3 + [s_gyr] * 3))))
     # landmarks and projection factors
     kept_ids = np.unique(obs.point_id[mask])
-    pts_w = seed.points @ R_w_rcs.T
+    pts_w = seed_pts @ R_w_rcs.T
     for pid in kept_ids:
-        j = int(np.searchsorted(seed.point_ids, pid))
+        j = int(np.searchsorted(seed_ids, pid))
         values.insert(L(int(pid)), pts_w[j])
     cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
     noises = []

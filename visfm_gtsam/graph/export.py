@@ -22,6 +22,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 
+from .._checks import finite_scalar
 from ..errors import InputError
 from .refine import RefineResult
 
@@ -56,6 +57,8 @@ def export_for_smoother(result: RefineResult, inflate: float = 1.0, min_sigma: f
     """
     if not isinstance(result, RefineResult):
         raise InputError("result", "a RefineResult", type(result).__name__)
+    inflate = finite_scalar("inflate", inflate, positive=True)
+    min_sigma = finite_scalar("min_sigma", min_sigma, positive=True)
     if not result.ok:
         raise InputError("result", "a successful refinement (ok=True)", f"status {result.status}: {result.reason}")
     for name in ("cov_pose_last", "cov_velocity_last", "cov_bias_last"):

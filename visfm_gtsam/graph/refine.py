@@ -22,13 +22,18 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from .._checks import finite_scalar
+from .._checks import describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..metrics import gravity_error_deg, point_errors, velocity_error
 from ..types import ClosedFormResult, Status, Window
-from .build import GraphConfig, WindowGraph, build_graph
+from .build import GraphConfig, WindowGraph, build_graph, check_bool
 
-__all__ = ["RefineConfig", "IterationRecord", "RefineResult", "refine", "read_state"]
+#: what gtsam's Python bindings raise (std::runtime_error and gtsam's own exceptions, std::out_of_range,
+#: std::invalid_argument); caught around every optimiser / marginals call and turned into a status
+GTSAM_ERRORS = (RuntimeError, IndexError, ValueError)
+
+__all__ = ["RefineConfig", "IterationRecord", "RefineResult", "refine", "read_state", "GTSAM_ERRORS",
+           "gtsam_reason"]
 
 
 @dataclass(frozen=True)
@@ -58,6 +63,7 @@ class RefineConfig:
         for name in ("relative_tol", "absolute_tol", "lambda_initial"):
             finite_scalar(f"refine.{name}", getattr(self, name), positive=True)
         finite_scalar("refine.state_tol", self.state_tol, positive=True, allow_none=True)
+        check_bool("refine.compute_marginals", self.compute_marginals)
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,6 +161,24 @@ def _record(it, error, lam, elapsed, values, wg, truth):
     return IterationRecord(it, float(error), float(lam), float(elapsed), v0, g0, ba, bg, pts, ve, ge, pe)
 
 
+def gtsam_reason(exc: BaseException) -> str:
+    """First non-empty line of a gtsam exception (its messages often start with a newline)."""
+    line = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+    return f"{type(exc).__name__}: {line}" if line else type(exc).__name__
+
+
+def _cov_problem(c: np.ndarray) -> str:
+    """Why a marginal covariance is not usable ("" if it is finite, symmetric and positive definite)."""
+    if not np.all(np.isfinite(c)):
+        return "non-finite"
+    scale = float(np.abs(c).max())
+    if scale == 0.0 or np.abs(c - c.T).max() > 1e-6 * scale:
+        return "zero" if scale == 0.0 else "not symmetric"
+    if np.linalg.eigvalsh(0.5 * (c + c.T)).min() <= 0.0:
+        return "not positive definite"
+    return ""
+
+
 def _marginals(graph, values, K):
     nan6, nan3 = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
     try:
@@ -162,9 +186,37 @@ def _marginals(graph, values, K):
         out = []
         for i in (0, K - 1):
             out += [m.marginalCovariance(X(i)), m.marginalCovariance(V(i)), m.marginalCovariance(B(i))]
-        return out, ""
-    except RuntimeError as exc:
-        return [nan6, nan3, nan6] * 2, f"marginals failed: {str(exc).splitlines()[0]}"
+    except GTSAM_ERRORS as exc:
+        return [nan6, nan3, nan6] * 2, f"marginals failed (the refined system is singular): {gtsam_reason(exc)}"
+    out = [np.asarray(c, dtype=float) for c in out]
+    names = [f"{v}({i})" for i in (0, K - 1) for v in ("X", "V", "B")]
+    for name, c in zip(names, out):
+        why = _cov_problem(c)
+        if why:
+            return [nan6, nan3, nan6] * 2, f"marginal covariance of {name} is {why}"
+    return out, ""
+
+
+def _check_truth(truth):
+    """Ground truth for the trace: v0, g0 (3,), point_ids (M,), points (M, 3) in the RCS."""
+    if truth is None:
+        return None
+    try:
+        fields = {k: getattr(truth, k) for k in ("v0", "g0", "point_ids", "points")}
+    except AttributeError:
+        raise InputError("truth", "None or ground truth with v0, g0, point_ids, points (e.g. WindowTruth)",
+                         describe(truth)) from None
+    float_array("truth.v0", fields["v0"], (3,))
+    float_array("truth.g0", fields["g0"], (3,))
+    sizes: dict = {}
+    int_array("truth.point_ids", fields["point_ids"], ("M",), sizes)
+    float_array("truth.points", fields["points"], ("M", 3), sizes, finite=False)
+    return truth
+
+
+def _state_finite(rec) -> bool:
+    parts = [rec.v0, rec.g0, rec.acc_bias, rec.gyro_bias] + ([rec.points] if rec.points is not None else [])
+    return bool(np.isfinite(rec.error) and all(np.all(np.isfinite(x)) for x in parts))
 
 
 def _settled(trace, tol) -> bool:
@@ -181,11 +233,18 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
 
     truth: optional ground truth with ``v0, g0`` (RCS), ``point_ids, points``
     (e.g. ``visfm_gtsam.sim.WindowTruth``) to record per-iteration errors.
-    Expected failures (gtsam finds the system indeterminate, no convergence)
-    come back with ``ok=False`` and a status/reason.
+    Expected failures come back with ``ok=False`` and a status/reason, never
+    as a gtsam exception: no landmark left for the graph (``too_few_points``),
+    no convergence (``not_converged``), gtsam finding the system indeterminate,
+    a non-finite state or a marginal covariance that is not positive definite
+    (``numerical_failure``).  ``ok=True`` comes with a finite state and, when
+    ``compute_marginals``, finite positive-definite covariances.  A seed that
+    does not belong to ``window`` (another window's depths, inliers or t0) is
+    an InputError.
     """
     if not isinstance(config, RefineConfig):
         raise InputError("config", "a RefineConfig", type(config).__name__)
+    truth = _check_truth(truth)
     t_start = time.perf_counter()
     wg = build_graph(window, seed, config.graph)
     params = gtsam.LevenbergMarquardtParams()
@@ -198,6 +257,21 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
     converged = False
     values = wg.values
     trace = []
+    if wg.point_ids.shape[0] == 0:
+        # IMU factors and the gauge prior alone leave the velocity free: nothing for LM to do
+        g = config.graph
+        trace.append(_record(0, wg.graph.error(wg.values), float("nan"), 0.0, wg.values, wg, truth))
+        nan6, nan3 = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
+        first = trace[0]
+        return RefineResult(
+            v0=first.v0, g0=first.g0, acc_bias=first.acc_bias, gyro_bias=first.gyro_bias, point_ids=wg.point_ids,
+            points=first.points, trace=trace, iterations=0, converged=False, ok=False, status=Status.TOO_FEW_POINTS,
+            reason=f"no landmark in the graph: none of the {len(window.obs)} observations passed the filters (seed "
+                   f"point known and finite, positive seed depths on its whole track, >= {g.min_track_length} "
+                   f"observations, parallax >= {g.min_parallax_deg:g} deg, inside include/inliers)",
+            graph=wg.graph, values=wg.values, window_graph=wg, seed=seed, t0=float(window.t0), cov_pose0=nan6,
+            cov_velocity0=nan3, cov_bias0=nan6, cov_pose_last=nan6, cov_velocity_last=nan3, cov_bias_last=nan6,
+            elapsed=time.perf_counter() - t_start)
     try:
         opt = gtsam.LevenbergMarquardtOptimizer(wg.graph, wg.values, params)
         t_opt = time.perf_counter()
@@ -215,13 +289,13 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
             status, reason = Status.NOT_CONVERGED, f"no convergence in {config.max_iterations} iterations"
         elif config.max_iterations == 0:
             converged = True
-    except RuntimeError as exc:
+    except GTSAM_ERRORS as exc:
         status = Status.NUMERICAL_FAILURE
-        reason = f"gtsam: {str(exc).splitlines()[0] if str(exc) else type(exc).__name__}"
+        reason = f"gtsam: {gtsam_reason(exc)}"
         if not trace:
             trace.append(_record(0, float("nan"), float("nan"), 0.0, wg.values, wg, truth))
     final = trace[-1]
-    if not (np.all(np.isfinite(final.v0)) and np.isfinite(final.error)):
+    if not _state_finite(final):
         status, reason = Status.NUMERICAL_FAILURE, reason or "non-finite refined state"
     K = int(wg.keyframe_times.shape[0])
     if config.compute_marginals and status is Status.OK:
