@@ -30,8 +30,18 @@ B(k) (same keys and world frame as :mod:`.build`) and landmarks L(j):
    ``kf_max_dt`` x 4 are dropped.  If gtsam still reports an indeterminate
    system, the smoother is rebuilt from priors on the last good state (counted
    in ``stats['resets']``) -- the ISAM2 object is never updated after such an
-   exception.
-6. Rolling shutter: as in :mod:`.build`, each observation's ``body_P_sensor``
+   exception.  The same holds for the start: if iSAM2 refuses the refined
+   window graph (``seed="graph"``), the smoother starts from the newest
+   keyframe's priors instead and counts a reset.  No gtsam exception reaches
+   the caller; :meth:`VioSmoother.covariance` returns NaN matrices if the
+   marginals cannot be computed.
+6. Inputs are validated before any state changes: a malformed frame (times
+   not after the previous frame, rolling-shutter times before the frame time
+   or beyond the IMU, unknown cameras, a point twice in one camera, non-finite
+   or grazing coordinates) raises InputError and leaves the smoother as it
+   was.  A frame without observations is valid (IMU prediction; as a keyframe
+   it adds only the IMU factor).
+7. Rolling shutter: as in :mod:`.build`, each observation's ``body_P_sensor``
    includes the body motion from the frame start to its row time.
 """
 
@@ -44,14 +54,14 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from .._checks import finite_scalar, float_array, int_array
+from .._checks import describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
-from ..types import ImuData, Rig
-from .build import ImuNoiseModel, make_preintegration_params, preintegrate
-from .refine import RefineResult
+from ..types import MAX_NORMALIZED_COORD, ImuData, Rig, Window
+from .build import ImuNoiseModel, check_bool, make_preintegration_params, preintegrate
+from .refine import GTSAM_ERRORS, RefineResult
 
-__all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother"]
+__all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother", "check_frame"]
 
 
 @dataclass(frozen=True)
@@ -90,10 +100,56 @@ class SmootherConfig:
         finite_scalar("smoother.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
         for name in ("lm_min_obs", "relinearize_skip", "extra_updates"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < (2 if name == "lm_min_obs" else 0):
-                raise InputError(f"smoother.{name}", "a non-negative integer (lm_min_obs >= 2)", repr(v))
+            low = 2 if name == "lm_min_obs" else 0
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise InputError(f"smoother.{name}", f"an integer >= {low}", repr(v))
         if self.kf_max_dt < self.kf_min_dt:
             raise InputError("smoother.kf_max_dt", f">= kf_min_dt = {self.kf_min_dt}", repr(self.kf_max_dt))
+        if self.kf_track_ratio > 1:
+            raise InputError("smoother.kf_track_ratio", "a fraction in [0, 1]", repr(self.kf_track_ratio))
+        if self.lm_max_depth <= self.lm_min_depth:
+            raise InputError("smoother.lm_max_depth", f"> lm_min_depth = {self.lm_min_depth}", repr(self.lm_max_depth))
+        if not isinstance(self.imu, ImuNoiseModel):
+            raise InputError("smoother.imu", "an ImuNoiseModel", describe(self.imu))
+
+
+def check_frame(rig: Rig, t, cam, point_id, xy, t_obs=None, prefix: str = ""):
+    """Validated (t, cam, point_id, xy, t_obs) of one frame against ``rig``.
+
+    t: finite frame (first-row) time, s; cam (n,) indices into the rig;
+    point_id (n,) with each point at most once per camera; xy (n, 2) finite
+    normalized coordinates within +-MAX_NORMALIZED_COORD; t_obs (n,) >= t
+    (defaults to t).  ``prefix`` is put before the field names ("frame.").
+    """
+    t = finite_scalar(f"{prefix}t", t)
+    sizes: dict = {}
+    cam = int_array(f"{prefix}cam", cam, ("n",), sizes)
+    pid = int_array(f"{prefix}point_id", point_id, ("n",), sizes)
+    xy = float_array(f"{prefix}xy", xy, ("n", 2), sizes)
+    if t_obs is None:
+        t_obs = np.full(cam.shape[0], t)
+    else:
+        t_obs = float_array(f"{prefix}t_obs", t_obs, ("n",), sizes)
+    if cam.size and np.any((cam < 0) | (cam >= len(rig))):
+        i = int(np.argmax((cam < 0) | (cam >= len(rig))))
+        raise InputError(f"{prefix}cam", f"camera indices in [0, {len(rig) - 1}] (rig has {len(rig)})",
+                         f"{int(cam[i])} at index {i}")
+    if xy.size and np.abs(xy).max() > MAX_NORMALIZED_COORD:
+        i = int(np.argmax(np.abs(xy).max(axis=1)))
+        raise InputError(f"{prefix}xy", f"normalized coordinates within +-{MAX_NORMALIZED_COORD:g}",
+                         f"{xy[i].tolist()} at index {i}")
+    if t_obs.size and t_obs.min() < t - 1e-12:
+        i = int(np.argmin(t_obs))
+        raise InputError(f"{prefix}t_obs", f"observation times >= the frame time {t!r}",
+                         f"{float(t_obs[i])!r} at index {i}")
+    if cam.size > 1:
+        key = np.lexsort((pid, cam))
+        same = (np.diff(cam[key]) == 0) & (np.diff(pid[key]) == 0)
+        if np.any(same):
+            i = int(key[np.argmax(same) + 1])
+            raise InputError(f"{prefix}point_id", "each point at most once per camera in a frame",
+                             f"point {int(pid[i])} twice in camera {int(cam[i])} (index {i})")
+    return t, cam, pid, xy, t_obs
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,12 +227,22 @@ class VioSmoother:
         acc bias [m/s^2], gyro bias [rad/s]).
         """
         sm = cls(rig, config, gravity)
+        t = finite_scalar("t", t)
         R = float_array("R_wb", R_wb, (3, 3))
+        err = float(np.abs(R.T @ R - np.eye(3)).max())
+        if err > 1e-6 or np.linalg.det(R) <= 0:
+            raise InputError("R_wb", "a rotation matrix (orthonormal within 1e-6, det +1)",
+                             f"|R^T R - I| = {err:.2e}, det = {np.linalg.det(R):.4f}")
         pose = gtsam.Pose3(gtsam.Rot3(R), float_array("p_w", p_w, (3,)))
         vel = float_array("v_w", v_w, (3,))
         bias = gtsam.imuBias.ConstantBias(float_array("acc_bias", acc_bias, (3,)),
                                           float_array("gyro_bias", gyro_bias, (3,)))
-        s = [finite_scalar("sigmas", x, positive=True) for x in sigmas]
+        if isinstance(sigmas, (str, bytes)) or np.ndim(sigmas) != 1 or len(sigmas) != 9:
+            raise InputError("sigmas", "9 standard deviations (tilt, tilt, yaw, position x3, velocity, acc bias, "
+                             "gyro bias)", describe(sigmas))
+        if imu is not None and not isinstance(imu, ImuData):
+            raise InputError("imu", "None or an ImuData", describe(imu))
+        s = [finite_scalar(f"sigmas[{i}]", x, positive=True) for i, x in enumerate(sigmas)]
         info_w = np.diag([1 / s[0] ** 2, 1 / s[1] ** 2, 1 / s[2] ** 2])
         info = np.zeros((6, 6))
         info[:3, :3] = R.T @ info_w @ R
@@ -190,7 +256,7 @@ class VioSmoother:
         v.insert(X(0), pose)
         v.insert(V(0), vel)
         v.insert(B(0), bias)
-        sm._start(g, v, [float(t)], {})
+        sm._start(g, v, [t], {})
         if imu is not None:
             sm.add_imu(imu.t, imu.gyro, imu.acc)
         return sm
@@ -206,9 +272,15 @@ class VioSmoother:
             raise InputError("result", "a RefineResult", type(result).__name__)
         if not result.ok:
             raise InputError("result", "a successful refinement (ok=True)", f"{result.status}: {result.reason}")
-        sm = cls(window.rig, config, result.window_graph.gravity)
+        if not isinstance(window, Window):
+            raise InputError("window", "the Window that was refined", describe(window))
         wg = result.window_graph
-        K = result.n_keyframes
+        if abs(float(window.t0) - result.t0) > 1e-9 or len(window.obs) != wg.obs_mask.shape[0] \
+                or window.t_end < float(wg.keyframe_times[-1]) - 1e-9:
+            raise InputError("window", f"the Window that was refined (t0 {result.t0!r}, "
+                             f"{wg.obs_mask.shape[0]} observations)",
+                             f"t0 {float(window.t0)!r}, {len(window.obs)} observations")
+        sm = cls(window.rig, config, result.window_graph.gravity)
         kf_times = [float(t) for t in wg.keyframe_times]
         tracks: dict[int, _Track] = {}
         if config.seed == "graph":
@@ -221,31 +293,22 @@ class VioSmoother:
                 k = int(wg.obs_keyframe[n])
                 tr.obs.append((k, int(obs.cam[n]), obs.xy[n].copy(), float(obs.t[n]), None))
                 tr.last_kf = max(tr.last_kf, k)
-            start_times = kf_times
+            try:
+                sm._start(graph, values, kf_times, tracks)
+            except GTSAM_ERRORS:
+                # iSAM2 refused the window graph (a weak landmark LM's damping had carried): start from the
+                # newest keyframe's priors instead -- the documented reset, counted as one
+                sm._start(*_priors_start(result, config), {})
+                sm.stats["resets"] += 1
         else:
-            from .export import export_for_smoother
-            h = export_for_smoother(result, inflate=config.prior_inflate)
-            # the newest keyframe becomes keyframe 0 of the smoother, with priors from the marginals
-            pose, vel, bias = h.navstate.pose(), h.navstate.velocity(), h.bias
-            graph = gtsam.NonlinearFactorGraph()
-            graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Gaussian.Covariance(
-                _psd(config.prior_inflate * result.cov_pose_last))))
-            graph.add(gtsam.PriorFactorVector(V(0), vel, gtsam.noiseModel.Gaussian.Covariance(
-                _psd(config.prior_inflate * result.cov_velocity_last))))
-            graph.add(gtsam.PriorFactorConstantBias(B(0), bias, gtsam.noiseModel.Gaussian.Covariance(
-                _psd(config.prior_inflate * result.cov_bias_last))))
-            values = gtsam.Values()
-            values.insert(X(0), pose)
-            values.insert(V(0), vel)
-            values.insert(B(0), bias)
-            start_times = [kf_times[-1]]
-        sm._start(graph, values, start_times, tracks)
+            sm._start(*_priors_start(result, config), {})
         sm.add_imu(window.imu.t, window.imu.gyro, window.imu.acc)
         return sm
 
     def _start(self, graph, values, kf_times, tracks):
         self._isam = self._new_isam()
         self._isam.update(graph, values)
+        self._last_t = float(kf_times[-1])
         self._kf_times = list(kf_times)
         self._tracks = tracks
         self._k = len(kf_times) - 1
@@ -299,6 +362,7 @@ class VioSmoother:
 
     def predict(self, t: float) -> gtsam.NavState:
         """IMU prediction of the state at time t from the last keyframe."""
+        t = finite_scalar("t", t)
         t_k = self._kf_times[-1]
         ns = gtsam.NavState(self._pose, self._vel)
         if t <= t_k:
@@ -325,10 +389,17 @@ class VioSmoother:
                 "acc_bias": np.array([x.accelerometer() for x in b]), "gyro_bias": np.array([x.gyroscope() for x in b])}
 
     def covariance(self) -> dict:
-        """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6)."""
+        """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6).
+
+        NaN matrices if iSAM2 cannot compute them (never a gtsam exception).
+        """
         k = self._k
-        return {"pose": self._isam.marginalCovariance(X(k)), "velocity": self._isam.marginalCovariance(V(k)),
-                "bias": self._isam.marginalCovariance(B(k))}
+        try:
+            return {"pose": self._isam.marginalCovariance(X(k)), "velocity": self._isam.marginalCovariance(V(k)),
+                    "bias": self._isam.marginalCovariance(B(k))}
+        except GTSAM_ERRORS:
+            return {"pose": np.full((6, 6), np.nan), "velocity": np.full((3, 3), np.nan),
+                    "bias": np.full((6, 6), np.nan)}
 
     def _frame_estimate(self, t, ns, kf, dt, n_obs):
         pose = ns.pose()
@@ -347,19 +418,17 @@ class VioSmoother:
         motion since the last keyframe if this frame becomes one).
         """
         t0 = time.perf_counter()
-        t = finite_scalar("t", t)
-        sizes: dict = {}
-        cam = int_array("cam", cam, ("n",), sizes)
-        pid = int_array("point_id", point_id, ("n",), sizes)
-        xy = float_array("xy", xy, ("n", 2), sizes)
-        t_obs = np.full(cam.shape[0], t) if t_obs is None else float_array("t_obs", t_obs, ("n",), sizes)
-        if np.any((cam < 0) | (cam >= len(self.rig))):
-            raise InputError("cam", f"camera indices in [0, {len(self.rig) - 1}]", f"{cam.min()}..{cam.max()}")
-        t_k = self._kf_times[-1]
-        if t <= t_k:
-            raise InputError("t", f"a frame time after the last keyframe {t_k!r}", repr(t))
-        self.stats["frames"] += 1
+        t, cam, pid, xy, t_obs = check_frame(self.rig, t, cam, point_id, xy, t_obs)
+        zero_velocity = check_bool("zero_velocity", zero_velocity)
+        if t <= self._last_t:
+            raise InputError("t", f"a frame time after the last frame {self._last_t!r}", repr(t))
+        t_need = max(t, float(t_obs.max())) if t_obs.size else t
+        if not self._imu_t or self._imu_t[-1] < t_need - 1e-9:
+            raise InputError("imu", f"samples up to the frame's last observation time {t_need!r} (call add_imu "
+                             "first)", f"samples up to {self._imu_t[-1] if self._imu_t else None!r}")
         ns = self.predict(t)
+        self.stats["frames"] += 1
+        self._last_t = t
         if not self._is_keyframe(t, cam, pid, xy, ns, zero_velocity):
             return self._frame_estimate(t, ns, False, time.perf_counter() - t0, int(cam.shape[0]))
         self._add_keyframe(t, cam, pid, xy, t_obs, ns, zero_velocity)
@@ -475,7 +544,7 @@ class VioSmoother:
                 self._isam.update()
             self.stats["updates"] += 1 + c.extra_updates
             self._read_latest()
-        except RuntimeError:
+        except GTSAM_ERRORS:
             self._reset(t, ns)
             return
         self.stats["keyframes"] += 1
@@ -552,6 +621,25 @@ class VioSmoother:
         self._tracks = {}
         self._last_kf_obs = {}
         self._read_latest()
+
+
+def _priors_start(result: RefineResult, config: SmootherConfig):
+    """(graph, values, keyframe times): the newest refined keyframe as keyframe 0, priors from its marginals."""
+    from .export import export_for_smoother
+    h = export_for_smoother(result, inflate=config.prior_inflate)
+    pose, vel, bias = h.navstate.pose(), h.navstate.velocity(), h.bias
+    graph = gtsam.NonlinearFactorGraph()
+    graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Gaussian.Covariance(
+        _psd(config.prior_inflate * result.cov_pose_last))))
+    graph.add(gtsam.PriorFactorVector(V(0), vel, gtsam.noiseModel.Gaussian.Covariance(
+        _psd(config.prior_inflate * result.cov_velocity_last))))
+    graph.add(gtsam.PriorFactorConstantBias(B(0), bias, gtsam.noiseModel.Gaussian.Covariance(
+        _psd(config.prior_inflate * result.cov_bias_last))))
+    values = gtsam.Values()
+    values.insert(X(0), pose)
+    values.insert(V(0), vel)
+    values.insert(B(0), bias)
+    return graph, values, [float(result.keyframe_times[-1])]
 
 
 def _psd(c: np.ndarray, floor: float = 1e-12) -> np.ndarray:
