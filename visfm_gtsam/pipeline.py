@@ -27,14 +27,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import finite_scalar
+from ._checks import describe, finite_scalar
 from .closed_form import QualityGates, solve_o2o, solve_p2o
 from .closed_form.gyro_bias import estimate_gyro_bias
 from .errors import InputError
-from .graph.build import GraphConfig, gravity_aligned_rotation
+from .graph.build import GraphConfig, check_bool, gravity_aligned_rotation
 from .graph.refine import RefineConfig, refine
-from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother
-from .types import ImuData, Rig, Window, observations_from_frames
+from .graph.smoother import FrameEstimate, SmootherConfig, VioSmoother, check_frame
+from .types import Frame, ImuData, Rig, Window, observations_from_frames
 
 __all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio", "frames_window", "InitDefaults", "init_at", "smooth_frames",
            "InitOutcome", "initialise_window"]
@@ -70,13 +70,31 @@ class InitPolicyConfig:
             raise InputError("policy.solver", "'p2o' or 'o2o'", repr(self.solver))
         for name in ("static_window", "static_acc_std", "static_gyro_std", "static_px"):
             finite_scalar(f"policy.{name}", getattr(self, name), positive=True)
+        for name in ("estimate_gyro_bias", "acc_bias", "static_init"):
+            check_bool(f"policy.{name}", getattr(self, name))
+        if not isinstance(self.gates, QualityGates):
+            raise InputError("policy.gates", "a QualityGates", describe(self.gates))
+        if not isinstance(self.refine, RefineConfig):
+            raise InputError("policy.refine", "a RefineConfig", describe(self.refine))
+        m = self.max_attempts
+        if m is not None and (isinstance(m, bool) or not isinstance(m, int) or m < 0):
+            raise InputError("policy.max_attempts", "None or a non-negative integer", repr(m))
 
 
 @dataclass(frozen=True)
 class VioConfig:
+    """Initialisation policy, smoother and the gravity magnitude (m/s^2) of a VIO run."""
+
     policy: InitPolicyConfig = field(default_factory=InitPolicyConfig)
     smoother: SmootherConfig = field(default_factory=SmootherConfig)
     gravity: float = 9.81
+
+    def __post_init__(self):
+        if not isinstance(self.policy, InitPolicyConfig):
+            raise InputError("policy", "an InitPolicyConfig", describe(self.policy))
+        if not isinstance(self.smoother, SmootherConfig):
+            raise InputError("smoother", "a SmootherConfig", describe(self.smoother))
+        finite_scalar("gravity", self.gravity, positive=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -154,6 +172,10 @@ def initialise_window(window: Window, *, solver: str = "p2o", estimate_gyro: boo
     """Closed form (with gyroscope-bias estimation) -> quality gates -> LM on one window."""
     if solver not in ("p2o", "o2o"):
         raise InputError("solver", "'p2o' or 'o2o'", repr(solver))
+    for name, v in (("estimate_gyro", estimate_gyro), ("acc_bias", acc_bias), ("do_refine", do_refine)):
+        check_bool(name, v)
+    if refine_config is not None and not isinstance(refine_config, RefineConfig):
+        raise InputError("refine_config", "None or a RefineConfig", describe(refine_config))
     t_start = time.perf_counter()
     gyro = None
     bg = None
@@ -168,7 +190,7 @@ def initialise_window(window: Window, *, solver: str = "p2o", estimate_gyro: boo
     state = (seed.v0, seed.g0, seed.acc_bias, seed.gyro_bias)
     status, reason, ok, iters = str(seed.status), seed.reason, seed.ok, 0
     if seed.ok and do_refine:
-        rr = refine(window, seed, refine_config or InitPolicyConfig().refine)
+        rr = refine(window, seed, refine_config if refine_config is not None else InitPolicyConfig().refine)
         iters = rr.iterations
         state = (rr.v0, rr.g0, rr.acc_bias, rr.gyro_bias)
         ok, status, reason = rr.ok, str(rr.status), rr.reason  # rr.ok implies converged
@@ -198,6 +220,7 @@ class VioPipeline:
         self._failures: list = []
         self._init_elapsed = 0.0
         self.init: InitReport = InitReport(None, None, 0, [])
+        self._last_t = -np.inf
         focal = [c.K[0, 0] for c in rig.cameras if c.K is not None]
         self._focal = float(focal[0]) if focal else config.smoother.default_focal
 
@@ -268,8 +291,26 @@ class VioPipeline:
 
     # ---------------------------------------------------------------- frames
 
+    def _check(self, frame) -> Frame:
+        """The frame as a validated :class:`Frame` (rig indices, one point per camera, after the previous frame)."""
+        try:
+            parts = (frame.t, frame.cam, frame.point_id, frame.xy, getattr(frame, "t_obs", None))
+        except AttributeError:
+            raise InputError("frame", "a Frame (t, cam, point_id, xy, t_obs)", describe(frame)) from None
+        t, cam, pid, xy, t_obs = check_frame(self.rig, *parts, prefix="frame.")
+        if t <= self._last_t:
+            raise InputError("frame.t", f"a time after the previous frame {self._last_t!r} (frames in time order)",
+                             repr(t))
+        return frame if isinstance(frame, Frame) else Frame(t, cam, pid, xy, t_obs)
+
     def add_frame(self, frame) -> FrameEstimate | None:
-        """Process one frame (an object with t, cam, point_id, xy, t_obs); None until initialised."""
+        """Process one frame (an object with t, cam, point_id, xy, t_obs); None until initialised.
+
+        Frames must come in strictly increasing time; a malformed frame raises
+        InputError and is not kept.
+        """
+        frame = self._check(frame)
+        self._last_t = float(frame.t)
         if self.smoother is not None:
             zv = self.init.policy == "static" and self._static(frame.t)
             self._frames.append(frame)
@@ -304,24 +345,33 @@ def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(
     progress: optional callable wrapping the frame iterable (e.g. tqdm).
     """
     pipe = VioPipeline(rig, imu, config)
+    if isinstance(frames, (str, bytes)) or not hasattr(frames, "__len__") or not hasattr(frames, "__getitem__"):
+        raise InputError("frames", "a sequence of Frame (t, cam, point_id, xy, t_obs) in time order",
+                         describe(frames))
+    if progress is not None and not callable(progress):
+        raise InputError("progress", "None or a callable wrapping the frame iterable", describe(progress))
     t_start = time.perf_counter()
     estimates = []
     it = progress(frames) if progress is not None else frames
+    t_first = t_last = None
     for f in it:
-        if f.t > imu.t[-1]:
+        t = getattr(f, "t", None)
+        if isinstance(t, (int, float, np.number)) and t > imu.t[-1]:  # the IMU ends here
+            t_last = float(imu.t[-1]) if t_first is not None else None
             break
         est = pipe.add_frame(f)
+        t_first = pipe._last_t if t_first is None else t_first
+        t_last = pipe._last_t
         if est is not None:
             estimates.append(est)
     wall = time.perf_counter() - t_start
-    last_t = min(frames[-1].t, imu.t[-1]) if frames else 0.0
     stats = dict(pipe.smoother.stats) if pipe.smoother is not None else {}
     kfs = pipe.smoother.keyframe_states() if pipe.smoother is not None else None
     smoothed = None
     if kfs is not None and estimates and kfs["t"].size:
         smoothed = _final_estimate(kfs, imu, estimates, config.gravity)
     return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
-                  data_duration=float(last_t - frames[0].t) if frames else 0.0, stats=stats, keyframes=kfs,
+                  data_duration=float(t_last - t_first) if t_first is not None else 0.0, stats=stats, keyframes=kfs,
                   smoothed=smoothed)
 
 
@@ -348,19 +398,30 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
     """
     from .io import load_recording
 
+    from .io import Recording
+
     for name, v in (("frames", frames), ("stride", stride)):
         if isinstance(v, bool) or not isinstance(v, int) or v < (3 if name == "frames" else 1):
             raise InputError(f"--{name}", "an integer >= 3" if name == "frames" else "a positive integer", repr(v))
-    rec = load_recording(data) if recording is None else recording
+    check_bool("do_refine", do_refine)
+    if solver not in ("p2o", "o2o"):
+        raise InputError("--solver", "'p2o' or 'o2o'", repr(solver))
     t0 = finite_scalar("--t0", t0)
     if t0 < 0:
         raise InputError("--t0", "seconds from the start of the data (>= 0)", repr(t0))
+    if recording is not None and not isinstance(recording, Recording):
+        raise InputError("recording", "None or a Recording", describe(recording))
+    rec = load_recording(data) if recording is None else recording
+    span = (frames - 1) * stride
+    if span >= len(rec.frames):
+        raise InputError("--frames", f"a window of {frames} frames every {stride} inside the data's "
+                         f"{len(rec.frames)} frames (at most {(len(rec.frames) - 1) // stride + 1} frames at this "
+                         "stride)", repr(frames))
     i0 = rec.frame_index_at(t0)
-    last = i0 + (frames - 1) * stride
+    last = i0 + span
     if last >= len(rec.frames):
         raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
-                         f"(last start {rec.frames[len(rec.frames) - 1 - (frames - 1) * stride].t:.2f} s)",
-                         f"{t0!r}")
+                         f"(last start {rec.frames[len(rec.frames) - 1 - span].t:.2f} s)", f"{t0!r}")
     imu = rec.imu
     refine_config = InitPolicyConfig().refine
     ba = None
