@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..types import Camera, ImuData, Observations, Rig
+from ..types import MAX_NORMALIZED_COORD, Camera, ImuData, Observations, Rig
 from ._common import as_path, check_imu, check_increasing, data_error, find_file, parse_table
 
 __all__ = ["EqvioData", "read_eqvio", "default_eqvio_path", "EQVIO_FILENAME"]
@@ -187,23 +187,26 @@ def read_eqvio(path=None, *, max_imu_gap: float | None = None) -> EqvioData:
         raise data_error(path, "column 'frame_idx'", "a non-negative frame index",
                          f"{frame[i]} at line {vis_lines[i]}")
     t_obs = fv[:, 0]
-    n_frames = int(frame.max()) + 1
-    # one time per frame, increasing with the frame index
-    ft = np.full(n_frames, np.nan)
-    first = np.full(n_frames, -1)
-    order = np.argsort(frame, kind="stable")
-    fs = frame[order]
+    big = np.abs(fv[:, 1:3]).max(axis=1) > MAX_NORMALIZED_COORD
+    if np.any(big):
+        i = int(np.argmax(big))
+        raise data_error(path, "columns 'u_norm', 'v_norm'", f"normalized coordinates within "
+                         f"+-{MAX_NORMALIZED_COORD:g} (undistorted x/z, y/z)",
+                         f"{fv[i, 1:3].tolist()} at line {vis_lines[i]}")
+    # one time per frame, increasing with the frame index (indices may be sparse: compact them first)
+    present_idx, frame_c = np.unique(frame, return_inverse=True)
+    order = np.argsort(frame_c, kind="stable")
+    fs = frame_c[order]
     starts = np.flatnonzero(np.r_[True, fs[1:] != fs[:-1]])
-    first[fs[starts]] = order[starts]
-    ft[fs[starts]] = t_obs[order[starts]]
-    mismatch = t_obs != ft[frame]
+    first = order[starts]              # first row of each present frame, in frame-index order
+    ft = t_obs[first]
+    mismatch = t_obs != ft[frame_c]
     if np.any(mismatch):
         i = int(np.argmax(mismatch))
-        f = int(frame[i])
-        raise data_error(path, "column 't_rel'", f"one time per frame (frame {f}: {float(ft[f])!r} at line "
-                         f"{vis_lines[first[f]]})", f"{float(t_obs[i])!r} at line {vis_lines[i]}")
-    present = np.flatnonzero(first >= 0)
-    check_increasing(path, "t_rel", ft[present], vis_lines[first[present]])
+        c = int(frame_c[i])
+        raise data_error(path, "column 't_rel'", f"one time per frame (frame {int(present_idx[c])}: {float(ft[c])!r} "
+                         f"at line {vis_lines[first[c]]})", f"{float(t_obs[i])!r} at line {vis_lines[i]}")
+    check_increasing(path, "t_rel", ft, vis_lines[first])
     o2 = np.lexsort((lid, frame))
     same = (np.diff(frame[o2]) == 0) & (np.diff(lid[o2]) == 0)
     if np.any(same):
@@ -236,7 +239,7 @@ def read_eqvio(path=None, *, max_imu_gap: float | None = None) -> EqvioData:
         i0 = min(imu_rows[0], vis_rows[0])
         (tab,) = table.floats(("t_abs", "t_rel"), select=[i0])
         t0_abs = float(tab[0] - tab[1])
-    frame_times = ft[present]
+    frame_times = ft
     frame_times.setflags(write=False)
     frame.setflags(write=False)
     return EqvioData(imu=imu, obs=obs, rig=rig, frame_index=frame, frame_times=frame_times, t0_abs=t0_abs,

@@ -50,6 +50,8 @@ class Recording:
     def frame_index_at(self, t: float) -> int:
         """Index of the first frame at or after time t (s from the data start)."""
         times = np.array([f.t for f in self.frames])
+        if not times.size:
+            raise InputError("DATA", "a recording with frames", "no frame")
         i = int(np.searchsorted(times, t - 1e-9))
         if i >= len(self.frames):
             raise InputError("--t0", f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
@@ -58,12 +60,17 @@ class Recording:
 
 def load_recording(path=None, *, euroc_pixel_sigma: float = 0.5, seed: int = 0) -> Recording:
     """Read a supported dataset (see module doc) into a :class:`Recording`."""
+    from .._checks import finite_scalar
+    from ._common import as_path
     from .eqvio import default_eqvio_path, read_eqvio
 
+    euroc_pixel_sigma = finite_scalar("euroc_pixel_sigma", euroc_pixel_sigma, nonneg=True)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("seed", "a non-negative integer", repr(seed))
     if path is None:
         p = default_eqvio_path()
     else:
-        p = Path(path)
+        p = as_path(path)
         if not p.exists():
             raise InputError("DATA", "an EqVIO CSV file or an EuRoC ASL folder", f"{str(p)!r} (does not exist)")
     if p.is_dir():
