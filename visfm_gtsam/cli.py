@@ -1,8 +1,9 @@
 """``visfm`` command line: thin wrappers over library functions.
 
 Subcommands: ``demo``, ``init``, ``vio``, ``experiment``.  Caller mistakes
-(:class:`InputError`) print one line ``visfm: error: ...`` and exit with code 2;
-no traceback.
+(:class:`InputError`, and argument vectors argparse refuses) print one line
+``visfm: error: ...`` on stderr and exit with code 2; no traceback, no usage
+dump (``--help`` prints the usage).
 """
 
 from __future__ import annotations
@@ -14,6 +15,13 @@ import sys
 from .errors import InputError, VisfmError
 
 __all__ = ["main", "build_parser"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error: ``visfm: error: <message> (see 'visfm init --help')``, exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"visfm: error: {' '.join(message.split())} (see '{self.prog} --help')\n")
 
 
 def _add_demo(sub):
@@ -103,8 +111,8 @@ def _fail(msg: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="visfm", description="closed-form visual-inertial initialisation")
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="visfm", description="closed-form visual-inertial initialisation")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_demo(sub)
     _add_init(sub)
     _add_vio(sub)
@@ -113,8 +121,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Run ``visfm`` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1 or 2)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a refused argument vector (2, one line already printed)
+        return 0 if exc.code is None else exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args.func(args) or 0)
     except InputError as exc:

@@ -28,7 +28,15 @@ def load_vio_config(config_file=None, overrides=()):
     cfg = VioConfig()
     if config_file is None and not overrides:
         return cfg
-    from .config import apply_overrides, from_mapping, load_yaml
+    try:
+        from .config import apply_overrides, from_mapping, load_yaml
+    except ImportError:
+        try:  # the experiment runner's config module maps YAML onto any config dataclass
+            from .experiments.config import apply_overrides, from_mapping, load_yaml
+        except ImportError:
+            raise InputError("--config" if config_file is not None else "--set",
+                             "a config loader in this install (visfm_gtsam.config or visfm_gtsam.experiments)",
+                             "none available: run without --config/--set") from None
     if config_file is not None:
         cfg = from_mapping(VioConfig, load_yaml(Path(config_file)), where=str(config_file))
     if overrides:
@@ -44,6 +52,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     from .report import summary_lines, write_run
 
     cfg = load_vio_config(config_file, overrides)
+    out = _output_path(out)
     rec = load_recording(data) if recording is None else recording
     bar = None
     if progress:
@@ -53,7 +62,10 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
             return tqdm(it, total=len(rec.frames), unit="frame", file=sys.stderr, leave=False,
                         desc=f"vio {rec.name}")
     run = run_vio(rec.imu, rec.rig, rec.frames, cfg, progress=bar)
-    paths = write_run(run, Path(out), rec.t0_abs, plots=plots)
+    try:
+        paths = write_run(run, out, rec.t0_abs, plots=plots)
+    except OSError as exc:
+        raise InputError("--out", "a writable output path", f"{str(out)!r} ({type(exc).__name__}: {exc})") from None
     print_fn(f"{rec.name}: {rec.duration:.1f} s, {len(rec.frames)} frames, {len(rec.rig)} camera(s), "
              f"IMU {len(rec.imu)} samples")
     for line in summary_lines(run):
@@ -69,6 +81,19 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
                      f"{ate_rmse(p_final[ok], p_true):.3f} m, online {ate_rmse(p_online[ok], p_true):.3f} m")
     print_fn("outputs: " + ", ".join(str(v) for v in paths.values()))
     return 0 if run.init.policy is not None else 1
+
+
+def _output_path(out) -> Path:
+    """``--out``: a file path whose folder exists or can be created (checked before the run, not after it)."""
+    out = Path(out)
+    if out.is_dir():
+        raise InputError("--out", "a file path for the TUM trajectory", f"{str(out)!r} is a folder")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InputError("--out", "a path whose folder exists or can be created",
+                         f"{str(out)!r} ({type(exc).__name__}: {exc})") from None
+    return out
 
 
 def synthetic_table(seed: int = 0, n_windows: int = 20, sigma_px: float = 0.3) -> list[dict]:
