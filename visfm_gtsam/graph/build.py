@@ -56,7 +56,7 @@ from ..lie import so3_exp
 from ..types import ClosedFormResult, Window
 
 __all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
-           "preintegrate", "make_preintegration_params", "check_bool"]
+           "preintegrate", "make_preintegration_params", "check_bool", "check_landmark_ids"]
 
 
 @dataclass(frozen=True)
@@ -123,6 +123,17 @@ class GraphConfig:
             if inc is None or inc.dtype != bool or inc.ndim != 1:
                 raise InputError("graph.include", "None or a 1-D boolean mask over the window's observations",
                                  describe(self.include))
+
+
+#: landmark keys are ``L(point_id)``: a gtsam Symbol index is unsigned with 56 bits
+MAX_LANDMARK_ID = 2 ** 56 - 1
+
+
+def check_landmark_ids(name: str, point_id: np.ndarray) -> None:
+    """Point ids usable as landmark keys L(id): integers in [0, 2^56)."""
+    if point_id.size and (point_id.min() < 0 or point_id.max() > MAX_LANDMARK_ID):
+        bad = point_id[(point_id < 0) | (point_id > MAX_LANDMARK_ID)][0]
+        raise InputError(name, "point ids in [0, 2^56) (the landmark keys are L(point_id))", f"{int(bad)}")
 
 
 def check_bool(name: str, value) -> bool:
@@ -276,6 +287,7 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
         raise InputError("config", "a GraphConfig", type(config).__name__)
     obs = window.obs
     N = len(obs)
+    check_landmark_ids("window.obs.point_id", obs.point_id)
     s = _check_seed(window, seed)
     gamma = float(np.linalg.norm(s["g0"]))
     R_w_rcs = gravity_aligned_rotation(s["g0"])

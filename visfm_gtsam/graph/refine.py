@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -162,8 +163,13 @@ def _record(it, error, lam, elapsed, values, wg, truth):
 
 
 def gtsam_reason(exc: BaseException) -> str:
-    """First non-empty line of a gtsam exception (its messages often start with a newline)."""
-    line = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+    """First non-empty line of a gtsam exception (its messages often start with a newline), plus the
+    variable it names ("... near variable x0")."""
+    text = str(exc)
+    line = next((ln.strip() for ln in text.splitlines() if ln.strip()), "")
+    sym = re.search(r"\(Symbol: (\w+)\)", text)
+    if sym and sym.group(1) not in line:
+        line = f"{line} {sym.group(1)}"
     return f"{type(exc).__name__}: {line}" if line else type(exc).__name__
 
 

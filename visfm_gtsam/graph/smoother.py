@@ -58,7 +58,7 @@ from .._checks import describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..types import MAX_NORMALIZED_COORD, ImuData, Rig, Window
-from .build import ImuNoiseModel, check_bool, make_preintegration_params, preintegrate
+from .build import ImuNoiseModel, check_bool, check_landmark_ids, make_preintegration_params, preintegrate
 from .refine import GTSAM_ERRORS, RefineResult
 
 __all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother", "check_frame"]
@@ -117,7 +117,7 @@ def check_frame(rig: Rig, t, cam, point_id, xy, t_obs=None, prefix: str = ""):
     """Validated (t, cam, point_id, xy, t_obs) of one frame against ``rig``.
 
     t: finite frame (first-row) time, s; cam (n,) indices into the rig;
-    point_id (n,) with each point at most once per camera; xy (n, 2) finite
+    point_id (n,) in [0, 2^56) (landmark keys L(id)), each point at most once per camera; xy (n, 2) finite
     normalized coordinates within +-MAX_NORMALIZED_COORD; t_obs (n,) >= t
     (defaults to t).  ``prefix`` is put before the field names ("frame.").
     """
@@ -134,6 +134,7 @@ def check_frame(rig: Rig, t, cam, point_id, xy, t_obs=None, prefix: str = ""):
         i = int(np.argmax((cam < 0) | (cam >= len(rig))))
         raise InputError(f"{prefix}cam", f"camera indices in [0, {len(rig) - 1}] (rig has {len(rig)})",
                          f"{int(cam[i])} at index {i}")
+    check_landmark_ids(f"{prefix}point_id", pid)
     if xy.size and np.abs(xy).max() > MAX_NORMALIZED_COORD:
         i = int(np.argmax(np.abs(xy).max(axis=1)))
         raise InputError(f"{prefix}xy", f"normalized coordinates within +-{MAX_NORMALIZED_COORD:g}",
