@@ -28,7 +28,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..closed_form import NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
+from ..closed_form import NO_GATES, OutlierConfig, solve_o2o, solve_p2o
 from ..errors import InputError
 from ..graph import GraphConfig, ImuNoiseModel, RefineConfig, RefineResult, build_graph, export_for_smoother, refine
 from ..graph.smoother import SmootherConfig, VioSmoother
