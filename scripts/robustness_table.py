@@ -3,7 +3,10 @@
 
 1. Named bad and degenerate cases: what each input gets from the solvers
    (a status with its reason, or the InputError message), with the velocity
-   error where a solution exists.
+   error where a solution exists; then the same for the GTSAM side (LM
+   refinement of degenerate windows and of mismatched seeds, the iSAM2
+   smoother and the pipeline), the dataset readers (damaged files) and the
+   ``visfm`` command line (exit code 2 and its one stderr line).
 2. Outlier experiment in the paper's synthetic set-up (stereo VGA 30 Hz,
    800 Hz IMU, 5 frames, N_f = 3, sigma_u = 0.3 px, every 3rd window start of
    a 13 s walking sequence, fixed seed): 0 / 10 / 20 % of the tracks get wrong
@@ -136,6 +139,158 @@ def _scene_rows(seed: int):
     return rows
 
 
+def _graph_rows(seed: int):
+    """Rows of the GTSAM side, the readers and the CLI (same columns as :func:`_scene_rows`)."""
+    import contextlib
+    import dataclasses
+    import gzip
+    import io
+    import os
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    import gtsam
+    from gtsam.symbol_shorthand import L, X
+
+    from visfm_gtsam.cli import main as visfm_main
+    from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
+    from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
+    from visfm_gtsam.io import read_eqvio, read_euroc, read_tum
+    from visfm_gtsam.pipeline import VioConfig, run_vio
+    from visfm_gtsam.sim.fuzz_io import write_valid_files
+    from visfm_gtsam.sim.stream import simulate_stream
+
+    rng = np.random.default_rng
+    rows = []
+
+    def refine_row(case, desc, window, seed_res, truth):
+        try:
+            rr = refine(window, seed_res)
+        except InputError as e:
+            rows.append((case, desc, "p2o + LM", "InputError", _cell(str(e)), "-"))
+            return
+        err = f"{np.linalg.norm(rr.v0 - truth.v0):.3g}" if rr.ok else "-"
+        rows.append((case, desc, "p2o + LM", rr.status.value, _cell(rr.reason), err))
+
+    for name, stereo, desc in [("walking", True, "good reference window"),
+                               ("static", False, "rig at rest (single camera)"),
+                               ("constant_velocity", False, "straight line (single camera)"),
+                               ("pure_rotation", False, "rotation in place (single camera)"),
+                               ("few_points", False, "3 points, single camera"),
+                               ("same_bearing", True, "all points on one ray")]:
+        sw = degenerate_scene(name, stereo=stereo, rng=rng(seed + 4), imu_noise=NOISY_IMU)
+        cf = solve_p2o(sw.window)
+        refine_row(f"refine {name} {'stereo' if stereo else 'mono'}", f"{desc}; seed {cf.status.value}", sw.window, cf,
+                   sw.truth)
+    sw = degenerate_scene("walking", stereo=True, rng=rng(seed + 4), imu_noise=NOISY_IMU)
+    w, good = sw.window, solve_p2o(sw.window)
+    refine_row("refine: seed without landmarks", "every seed depth negative", w, dataclasses.replace(good,
+                                                                                                    depths=-good.depths),
+               sw.truth)
+    other = degenerate_scene("walking", stereo=True, rng=rng(seed + 5), imu_noise=NOISY_IMU, start=31)
+    refine_row("refine: another window's seed", "seed solved on a window starting 1 frame later", w,
+               solve_p2o(other.window), sw.truth)
+    ff = degenerate_scene("few_frames", stereo=True, rng=rng(seed + 4), imu_noise=NOISY_IMU)
+    refine_row("refine: seed with NaN", "few_frames seed (v0 = NaN)", ff.window, solve_p2o(ff.window), ff.truth)
+    o = w.obs
+    refine_row("refine: negative point ids", "ids - 10^6 (not a landmark key L(id))",
+               w.with_obs(Observations(o.t, o.cam, o.point_id - 10**6, o.xy, o.frame_t)), good, sw.truth)
+
+    # smoother and pipeline on a short synthetic stereo stream
+    s = simulate_stream(rng(seed + 8), duration=4.0, sigma_px=0.5, n_landmarks=1500)
+    win = s.window(10, 7, 3)
+    rr = refine(win, solve_p2o(win), RefineConfig(graph=GraphConfig(pixel_sigma=0.5)))
+    rr.values.insert(L(10**7), rr.values.atPose3(X(0)).transformFrom(np.array([0.0, 0.0, 5.0])))
+    rr.graph.add(gtsam.GenericProjectionFactorCal3_S2(np.zeros(2), gtsam.noiseModel.Isotropic.Sigma(2, 1e-3), X(0),
+                                                      L(10**7), gtsam.Cal3_S2(1, 1, 0, 0, 0), False, False,
+                                                      gtsam.Pose3(win.rig[0].T_imu_cam)))
+    sm = VioSmoother.from_refine(rr, win, SmootherConfig(pixel_sigma=0.5))
+    i = int(np.searchsorted(s.frame_times, rr.keyframe_times[-1], side="right"))
+    for f in s.frames[i:i + 20]:
+        est = sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
+    rows.append(("smoother: iSAM2 refuses the start", "refined graph + a landmark seen along one ray", "iSAM2",
+                 f"reset (stats['resets'] = {sm.stats['resets']})",
+                 f"started from the newest keyframe's priors; {sm.stats['keyframes']} keyframes and "
+                 f"{sm.stats['landmarks_added']} landmarks added over the next 20 frames", "-"))
+    f = s.frames[i + 20]
+    bad_calls = [
+        ("smoother: frame out of order", "a frame time before the previous frame",
+         lambda: sm.add_frame(est.t - 0.05, f.cam, f.point_id, f.xy)),
+        ("smoother: point twice in a frame", "same id twice in camera 0",
+         lambda: sm.add_frame(f.t, np.zeros(2, int), [7, 7], np.zeros((2, 2)))),
+        ("smoother: rolling-shutter time beyond the IMU", "t_obs = t + 100 s",
+         lambda: sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs + 100.0)),
+        ("smoother: not a rotation", "from_state(R_wb = 2 I)",
+         lambda: VioSmoother.from_state(s.rig, 0.0, 2 * np.eye(3), *[np.zeros(3)] * 4)),
+        ("pipeline: frames out of order", "run_vio with two frames swapped",
+         lambda: run_vio(s.imu, s.rig, [s.frames[1], s.frames[0]] + s.frames[2:10])),
+        ("pipeline: wrong config type", "VioConfig(smoother={})", lambda: VioConfig(smoother={})),
+    ]
+    for case, desc, thunk in bad_calls:
+        try:
+            thunk()
+            rows.append((case, desc, "-", "no error (!)", "", "-"))
+        except InputError as e:
+            rows.append((case, desc, "-", "InputError", _cell(str(e)), "-"))
+
+    # damaged files
+    tmp = Path(tempfile.mkdtemp(prefix="visfm_table_"))
+    paths = write_valid_files(tmp, rng(seed))
+
+    def edit(path, fn):
+        path.write_text(fn(path.read_text()))
+        return path
+
+    eq, tum, euroc = paths["eqvio"], paths["tum"], paths["euroc"]
+    imu_csv = euroc / "mav0" / "imu0" / "data.csv"
+
+    def gz_truncated():
+        gz = eq.with_name("eq.csv.gz")
+        gz.write_bytes(gzip.compress(eq.read_bytes())[:300])
+        return read_eqvio(gz)
+
+    def acc_in_g():
+        lines = imu_csv.read_text().splitlines()
+        out = [lines[0]] + [",".join(c.split(",")[:4] + [repr(float(x) / 9.80665) for x in c.split(",")[4:]])
+                            for c in lines[1:]]
+        imu_csv.write_text("\n".join(out) + "\n")
+        return read_euroc(euroc)
+
+    garbage = tmp / "g.txt"
+    garbage.write_bytes(b"\xff\xfe\x00\x13garbage")
+    file_calls = [
+        ("EqVIO NaN cell", "v_norm = nan in one row",
+         lambda: read_eqvio(edit(eq, lambda t: t.replace(",0.05,,\n", ",nan,,\n", 1)))),
+        ("EqVIO truncated gzip", "eq.csv.gz cut at 300 bytes", gz_truncated),
+        ("EuRoC accelerometer in g", "imu0/data.csv a_RS_S / 9.81", acc_in_g),
+        ("TUM time going back", "two lines swapped",
+         lambda: read_tum(edit(tum, lambda t: "\n".join((lambda L: L[:3] + [L[4], L[3]] + L[5:])(t.splitlines()))))),
+        ("garbage bytes", "binary bytes as a TUM file", lambda: read_tum(garbage)),
+    ]
+    for case, desc, thunk in file_calls:
+        try:
+            thunk()
+            rows.append((case, desc, "-", "no error (!)", "", "-"))
+        except InputError as e:
+            rows.append((case, desc, "-", type(e).__name__, _cell(str(e).replace(str(tmp) + os.sep, "")), "-"))
+
+    # the command line
+    (tmp / "a_file").write_text("x")
+    for case, argv in [("visfm init --t0 abc", ["init", "--t0", "abc"]),
+                       ("visfm init --frames 100000", ["init", "--t0", "12", "--frames", "100000"]),
+                       ("visfm vio --out under a file", ["vio", "--out", str(tmp / "a_file" / "traj.txt"), "--quiet"]),
+                       ("visfm bogus", ["bogus"])]:
+        err = io.StringIO()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+            code = visfm_main(argv)
+        lines = err.getvalue().strip().splitlines()
+        rows.append((case, f"{len(lines)} stderr line(s)", "CLI", f"exit {code}",
+                     _cell(" / ".join(lines).replace(str(tmp) + os.sep, "")), "-"))
+    shutil.rmtree(tmp, ignore_errors=True)
+    return rows
+
+
 def _best_time(f, repeat: int = 3) -> float:
     """Shortest of ``repeat`` wall times of f(), s (robust to load from other processes)."""
     best = float("inf")
@@ -256,7 +411,7 @@ def main(argv=None) -> int:
         warm_up()
     print("| case | input | solver | status / exception | reason / message | v0 error m/s |")
     print("|---|---|---|---|---|---|")
-    for row in _scene_rows(args.seed):
+    for row in _scene_rows(args.seed) + _graph_rows(args.seed):
         print("| " + " | ".join(row) + " |")
     if not args.skip_outliers:
         print()
