@@ -12,8 +12,6 @@
 import contextlib
 import io
 import shutil
-import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -26,13 +24,13 @@ from visfm_gtsam.sim.fuzz_io import random_bad_argv, random_malformed_file, writ
 
 FUZZ = dict(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 SEEDS = st.integers(0, 2**63 - 1)
-TMP = Path(tempfile.mkdtemp(prefix="visfm_fuzz_"))
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _clean_tmp():
-    yield
-    shutil.rmtree(TMP, ignore_errors=True)
+@pytest.fixture(scope="module")
+def tmp(tmp_path_factory):
+    path = tmp_path_factory.mktemp("fuzz")
+    yield path
+    shutil.rmtree(path, ignore_errors=True)  # ~10 000 small files: not worth keeping
 
 
 def run_cli(argv):
@@ -44,8 +42,8 @@ def run_cli(argv):
 
 @settings(max_examples=1500, **FUZZ)
 @given(seed=SEEDS)
-def test_damaged_files_raise_data_format_errors(seed):
-    case = random_malformed_file(np.random.default_rng(seed), TMP / "files")
+def test_damaged_files_raise_data_format_errors(seed, tmp):
+    case = random_malformed_file(np.random.default_rng(seed), tmp / "files")
     try:
         case.read()
     except InputError as e:
@@ -56,8 +54,8 @@ def test_damaged_files_raise_data_format_errors(seed):
 
 @settings(max_examples=800, **FUZZ)
 @given(seed=SEEDS)
-def test_bad_command_lines_exit_2_with_one_line(seed):
-    argv = random_bad_argv(np.random.default_rng(seed), TMP / "cli")
+def test_bad_command_lines_exit_2_with_one_line(seed, tmp):
+    argv = random_bad_argv(np.random.default_rng(seed), tmp / "cli")
     code, _, err = run_cli(argv)
     assert code in (0, 2), (argv, code, err)
     if code == 2:
