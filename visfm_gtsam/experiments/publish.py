@@ -28,6 +28,8 @@ DEFAULT_RUNS = {
     "noise_sweep_global_shutter": "Fig. 2, global shutter (rig.row_time=0)",
     "noise_sweep_bias_no_gyro_noise": "Fig. 2 with accelerometer bias, 9x9 solvers, no gyroscope noise",
     "timing": "Table II timing",
+    "lm_iterations": "Fig. 4, LM from the p2o / o2o seed (Gaussian noise model)",
+    "lm_iterations_cauchy": "Fig. 4 with the Cauchy loss (lm.cauchy_k=2)",
 }
 
 
@@ -49,7 +51,8 @@ def publish(runs: Path, dest: Path, labels=None) -> list[Path]:
             target = dest / "figures" / (f"{label}.png" if png.stem != label else png.name)
             shutil.copyfile(png, target)
             out.append(target)
-        for name, suffix in (("summary.csv", "summary"), ("summary_ratios.csv", "ratios"), ("meta.json", "meta")):
+        for name, suffix in (("summary.csv", "summary"), ("summary_ratios.csv", "ratios"),
+                             ("summary_iterations.csv", "iterations"), ("meta.json", "meta")):
             src = folder / name
             if src.is_file():
                 target = dest / "results" / f"{label}_{suffix}{src.suffix}"
@@ -133,6 +136,22 @@ def headline_markdown(runs: Path, sigma: float = 0.3, labels=None) -> str:
                        f"{_f(r['t_build_ms_median'], 3)} | {_f(r['t_solve_ms_median'], 3)} | "
                        f"{_f(r['t_build_solve_ms_median'], 3)} | {_f(r['o2o_over_total_median'])} | "
                        f"{_f(r['o2o_over_build_solve_median'])} |")
+        out.append("")
+    lm = [l for l in labels if (runs / l / "summary_iterations.csv").is_file()]
+    for l in lm:
+        out += [f"LM iterations, *{labels[l]}* (`runs/{l}`): iterations until the mean error reaches the p2o "
+                "closed-form error (0 = already there) / the variant's floor (within 1 %); median iterations to "
+                "convergence; median ms per iteration:", "",
+                "| seed | gyro bias | velocity: to p2o CF / to floor | gravity | points | floor v % / g deg / p % "
+                "| iterations | ms / iteration |", "|---|---|---|---|---|---|---|---|"]
+        for r in read_csv(runs / l / "summary_iterations.csv"):
+            est = str(r["gyro_bias_estimated"]) == "True"
+            out.append(f"| {r['solver']} | {'estimated' if est else 'held'} | "
+                       f"{r['v_err_pct_to_p2o_closed_form']} / {r['v_err_pct_to_floor']} | "
+                       f"{r['g_err_deg_to_p2o_closed_form']} / {r['g_err_deg_to_floor']} | "
+                       f"{r['p_err_pct_to_p2o_closed_form']} / {r['p_err_pct_to_floor']} | "
+                       f"{_f(r['v_err_pct_floor'], 3)} / {_f(r['g_err_deg_floor'], 3)} / {_f(r['p_err_pct_floor'], 3)} | "
+                       f"{_f(r['median_iterations'], 0)} | {_f(r['ms_per_iteration'], 2)} |")
         out.append("")
     done = [l for l in labels if (runs / l / "meta.json").is_file()]
     if done:
