@@ -1,6 +1,5 @@
 """p2o and o2o against ground truth: exact algebra, integration order, accuracy, invariances, noise."""
 
-import dataclasses
 
 import numpy as np
 import pytest

@@ -43,7 +43,6 @@ def test_literal_rectangle_rule_would_be_worse():
     traj = walking_trajectory(np.random.default_rng(3))
     rate = 200.0
     imu = sample_imu(traj, 0.0, 2.0, rate)
-    kin = ImuKinematics(imu, T0, T1)
     i0 = int(np.searchsorted(imu.t, T0))
     n = int(round((T1 - T0) * rate))
     ts = imu.t[i0:i0 + n + 1]

@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 from gtsam.symbol_shorthand import B, L, V, X
 
-from visfm_gtsam import NO_GATES, Observations, Status, solve_o2o, solve_p2o
+from visfm_gtsam import NO_GATES, Observations, solve_o2o, solve_p2o
 from visfm_gtsam.graph import GraphConfig, RefineConfig, build_graph, gravity_aligned_rotation, refine
-from visfm_gtsam.metrics import point_errors, velocity_error
 from visfm_gtsam.sim import ImuNoise
 
 from conftest import make_sequence

@@ -17,7 +17,6 @@ from __future__ import annotations
 import enum
 import functools
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 

@@ -78,7 +78,7 @@ def simulate_stream(rng: np.random.Generator, *, duration: float = 30.0, fps: fl
     n_frames = int(np.floor(duration * fps)) + 1
     for k in range(n_frames):
         tf = k / fps
-        cams, pids, xys, tobs = [], [], [], []
+        cams, pids, xys = [], [], []
         for ci, cam in enumerate(rig.cameras):
             t = np.full(cand.shape[0], tf)
             for _ in range(4 if cam.row_time > 0 else 1):
