@@ -9,6 +9,7 @@ Levenberg-Marquardt refinement and an iSAM2 hand-off.
 import logging as _logging
 
 from .closed_form import DEFAULT_GATES, NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
+from .closed_form.gyro_bias import GyroBiasEstimate, estimate_gyro_bias
 from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
 from .kinematics import ImuKinematics, KinematicTerms
 from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, Frame, ImuData, Observations, Rig, Status, Window,
@@ -18,10 +19,34 @@ __version__ = "0.1.0"
 
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
+#: GTSAM-side names, imported on first use so that ``import visfm_gtsam`` (and the
+#: closed form) never imports gtsam.
+_LAZY = {
+    "refine": "graph.refine", "RefineConfig": "graph.refine", "RefineResult": "graph.refine",
+    "IterationRecord": "graph.refine", "GraphConfig": "graph.build", "ImuNoiseModel": "graph.build",
+    "build_graph": "graph.build", "export_for_smoother": "graph.export", "HandOff": "graph.export",
+    "VioSmoother": "graph.smoother", "SmootherConfig": "graph.smoother", "FrameEstimate": "graph.smoother",
+    "run_vio": "pipeline", "VioConfig": "pipeline", "VioPipeline": "pipeline", "initialise_window": "pipeline",
+    "load_recording": "io",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))
+
 __all__ = [
     "ImuData", "Camera", "Rig", "Observations", "Window", "Frame", "observations_from_pixels",
     "frames_from_observations", "observations_from_frames",
     "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
     "QualityGates", "DEFAULT_GATES", "NO_GATES", "OutlierConfig", "ImuKinematics", "KinematicTerms",
     "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",
+    "estimate_gyro_bias", "GyroBiasEstimate", *_LAZY,
 ]

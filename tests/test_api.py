@@ -1,0 +1,59 @@
+"""The public API as the README shows it, and the layering rules of DESIGN.md."""
+
+import subprocess
+import sys
+
+import numpy as np
+
+import visfm_gtsam
+
+
+def test_closed_form_never_imports_gtsam():
+    code = ("import sys, numpy as np, visfm_gtsam\n"
+            "from visfm_gtsam.sim import SimSequence, make_rig, walking_trajectory\n"
+            "seq = SimSequence(walking_trajectory(np.random.default_rng(0)), make_rig(), duration=2.0)\n"
+            "w = seq.window(5, 5, 3, rng=np.random.default_rng(1)).window\n"
+            "visfm_gtsam.solve_p2o(w); visfm_gtsam.solve_o2o(w); visfm_gtsam.estimate_gyro_bias(w)\n"
+            "assert 'gtsam' not in sys.modules, 'gtsam imported by the closed form'\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+
+
+def test_contract_names_are_exported():
+    for name in ("ImuData", "Camera", "Rig", "Observations", "Window", "solve_p2o", "solve_o2o", "ClosedFormResult",
+                 "VisfmError", "InputError", "refine", "RefineConfig", "RefineResult", "IterationRecord",
+                 "export_for_smoother", "VioSmoother", "estimate_gyro_bias"):
+        assert hasattr(visfm_gtsam, name), name
+
+
+def test_readme_python_example_runs():
+    """The calls of README "Using it from Python", on a synthetic window."""
+    import gtsam
+
+    from visfm_gtsam import estimate_gyro_bias, solve_o2o, solve_p2o
+    from visfm_gtsam.graph import RefineConfig, export_for_smoother, refine
+    from visfm_gtsam.graph.build import preintegrate
+    from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
+    from visfm_gtsam.sim.stream import simulate_stream
+
+    s = simulate_stream(np.random.default_rng(3), duration=4.0, sigma_px=0.5)
+    window = s.window(10, 7, 3)
+    res = solve_p2o(window, acc_bias=False, gravity=9.81)
+    assert res.ok and abs(np.linalg.norm(res.g0) - 9.81) < 1e-12 and solve_o2o(window).ok
+    est = estimate_gyro_bias(window)
+    rr = refine(window, est.result, RefineConfig())
+    assert rr.ok and rr.trace[0].iteration == 0
+    h = export_for_smoother(rr)
+    isam = gtsam.ISAM2()
+    isam.update(h.priors, h.initial)
+    pim = preintegrate(s.imu, h.time, h.time + 0.1, h.params, h.bias)
+    pred = pim.predict(h.navstate, h.bias)
+    assert np.all(np.isfinite(pred.velocity()))
+    sm = VioSmoother.from_refine(rr, window, SmootherConfig(seed="graph"))
+    sm.add_imu(s.imu.t, s.imu.gyro, s.imu.acc)
+    last = None
+    for f in s.frames:
+        if f.t > h.time:
+            last = sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
+    assert last is not None and np.all(np.isfinite(last.p_w))
+    assert sm.covariance()["pose"].shape == (6, 6) and sm.keyframe_states()["t"].size > 3
