@@ -57,7 +57,7 @@ smoother:
   lm_max_depth: 60.0
   outlier_px: 15.0
   relinearize_threshold: 0.1
-  relinearize_skip: 1
+  relinearize_skip: 10
   extra_updates: 1
   zero_velocity_sigma: 0.01
   default_focal: 460.0

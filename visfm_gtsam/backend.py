@@ -3,7 +3,8 @@
 ``"numpy"`` is the reference implementation (vectorised numpy, readable, the
 one the equations in the docstrings map onto).  ``"numba"`` runs the same
 arithmetic in compiled loops (one pass over the observations, no temporaries)
-and is the default when numba imports; both agree to ~1e-12 (tested).
+and is the default when numba imports; both agree to ~1e-9 (1e-7 on the ill-conditioned
+biased model; tested).
 
 Resolution order: the ``backend=`` argument, then the ``VISFM_BACKEND``
 environment variable, then numba if available.  The first numba call of a

@@ -84,7 +84,7 @@ class SmootherConfig:
     lm_max_depth: float = 60.0
     outlier_px: float = 15.0
     relinearize_threshold: float = 0.1
-    relinearize_skip: int = 1
+    relinearize_skip: int = 10
     extra_updates: int = 1
     zero_velocity_sigma: float = 0.01
     default_focal: float = 460.0
