@@ -24,6 +24,9 @@ import argparse
 
 import numpy as np
 
+from dataclasses import replace
+
+from visfm_gtsam.closed_form import DEFAULT_GATES
 from visfm_gtsam.io import load_recording
 from visfm_gtsam.lie import angle_between
 from visfm_gtsam.pipeline import init_at, run_vio
@@ -82,6 +85,35 @@ def main(argv=None) -> int:
                   f"{np.percentile(dg, 90):.2f} |")
         else:
             print(f"{head} - | - | - | - |")
+    # what the acceleration gate refuses: the same windows solved with that gate off
+    print()
+    print("Recommended setting (15 x 3, p2o, LM): windows accepted by the default gates, and the windows "
+          "refused as low_acceleration solved again with that gate off:")
+    print()
+    print("| windows | count | median dv m/s | p90 dv m/s | median dg deg | p90 dg deg |")
+    print("|---|---|---|---|---|---|")
+    groups = {"accepted": ([], []), "refused low_acceleration, gate off": ([], [])}
+    for k in picks:
+        t0 = float(kf["t"][k])
+        if rec.frame_index_at(t0) + 14 * 3 >= len(rec.frames):
+            continue
+        rep = init_at(None, t0, recording=rec)
+        if rep["status"] == "ok":
+            key = "accepted"
+        elif rep["status"] == "low_acceleration":
+            rep = init_at(None, t0, recording=rec, gates=replace(DEFAULT_GATES, min_acc_excitation=0.0))
+            key = "refused low_acceleration, gate off"
+            if rep["status"] != "ok":
+                continue
+        else:
+            continue
+        R = kf["R_wb"][k]
+        groups[key][0].append(float(np.linalg.norm(np.array(rep["v0_imu"]) - R.T @ kf["v_w"][k])))
+        groups[key][1].append(float(np.degrees(angle_between(np.array(rep["g0_imu"]), R.T @ np.array([0, 0, -1.0])))))
+    for key, (dv, dg) in groups.items():
+        if dv:
+            print(f"| {key} | {len(dv)} | {np.median(dv):.3f} | {np.percentile(dv, 90):.3f} | {np.median(dg):.2f} | "
+                  f"{np.percentile(dg, 90):.2f} |")
     return 0
 
 
