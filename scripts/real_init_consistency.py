@@ -7,9 +7,11 @@ compared with the smoothed iSAM2 estimate at t0 of a full `visfm vio` run over
 the same data.  This measures agreement with a much longer-baseline estimate,
 not absolute accuracy (both use the same tracks and IMU).
 
-The last rows pass the accelerometer bias as known (``visfm init --acc-bias``),
-here the vio run's own final estimate: they isolate how much of the gravity
-difference is the bias that a short window cannot separate from the tilt.
+Column "acc bias": "-" not modelled, "LM" estimated in the refinement only,
+"9x9" estimated by the biased closed form (and LM), "known": passed as known
+(``visfm init --acc-bias``), here the vio run's own final estimate -- those rows
+isolate how much of the gravity difference is the bias that a short window
+cannot separate from the tilt.
 
 Prints, per setting (frames x stride, solver, refinement), the success rate and
 the median / 90th-percentile velocity difference (m/s) and gravity-direction
@@ -31,12 +33,13 @@ from visfm_gtsam.io import load_recording
 from visfm_gtsam.lie import angle_between
 from visfm_gtsam.pipeline import init_at, run_vio
 
-SETTINGS = [  # frames, stride, solver, refine, known accelerometer bias
-    (10, 2, "p2o", False, False), (10, 2, "p2o", True, False),
-    (10, 4, "p2o", False, False), (10, 4, "p2o", True, False),
-    (15, 3, "p2o", False, False), (15, 3, "p2o", True, False), (20, 2, "p2o", True, False),
-    (15, 3, "o2o", False, False), (15, 3, "o2o", True, False),
-    (15, 3, "p2o", False, True), (15, 3, "p2o", True, True),
+SETTINGS = [  # frames, stride, solver, refine, accelerometer bias: "known", "9x9" (estimated in the closed form) or ""
+    (10, 2, "p2o", False, ""), (10, 2, "p2o", True, ""),
+    (10, 4, "p2o", False, ""), (10, 4, "p2o", True, ""),
+    (15, 3, "p2o", False, ""), (15, 3, "p2o", True, ""), (20, 2, "p2o", True, ""),
+    (15, 3, "o2o", False, ""), (15, 3, "o2o", True, ""),
+    (15, 3, "p2o", False, "9x9"), (15, 3, "p2o", True, "9x9"),
+    (15, 3, "p2o", False, "known"), (15, 3, "p2o", True, "known"),
 ]
 
 
@@ -70,7 +73,7 @@ def main(argv=None) -> int:
                 continue
             n += 1
             rep = init_at(None, t0, frames=frames, stride=stride, solver=solver, do_refine=do_refine, recording=rec,
-                          known_acc_bias=ba_known if known else None)
+                          known_acc_bias=ba_known if known == "known" else None, acc_bias=known == "9x9")
             if rep["status"] != "ok":
                 continue
             n_ok += 1
@@ -79,7 +82,7 @@ def main(argv=None) -> int:
             dg.append(float(np.degrees(angle_between(np.array(rep["g0_imu"]), R.T @ np.array([0.0, 0.0, -1.0])))))
         span = (frames - 1) * stride / 20.0
         head = (f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | "
-                f"{'known' if known else 'estimated' if do_refine else '-'} | {n} | {100 * n_ok / max(n, 1):.0f} |")
+                f"{known or ('LM' if do_refine else '-')} | {n} | {100 * n_ok / max(n, 1):.0f} |")
         if dv:
             print(f"{head} {np.median(dv):.3f} | {np.percentile(dv, 90):.3f} | {np.median(dg):.2f} | "
                   f"{np.percentile(dg, 90):.2f} |")

@@ -386,10 +386,11 @@ class InitDefaults:
 
 def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int = InitDefaults.stride,
             solver: str = "p2o", do_refine: bool = True, recording=None, known_acc_bias=None,
-            gates: QualityGates | None = None) -> dict:
+            gates: QualityGates | None = None, acc_bias: bool = False) -> dict:
     """``visfm init``: initialise on the window starting at the first frame at or after t0.
 
     gates: quality gates of the closed form (default :data:`DEFAULT_GATES`).
+    acc_bias: the 9x9 closed form that estimates the accelerometer bias.
 
     known_acc_bias (3,) m/s^2 (gtsam sign): an accelerometer bias known from
     elsewhere (a previous run, a calibration); it is removed from the IMU and
@@ -439,7 +440,8 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
     window = frames_window(imu, rec.rig, rec.frames[i0:last + 1], stride)
     if window is None:
         raise InputError("--t0", "a window with feature tracks", f"no track in the window at {t0!r}")
-    out = initialise_window(window, solver=solver, do_refine=do_refine, refine_config=refine_config, gates=gates)
+    out = initialise_window(window, solver=solver, do_refine=do_refine, refine_config=refine_config, gates=gates,
+                            acc_bias=acc_bias)
     cf = out.closed_form
 
     def vec(x):

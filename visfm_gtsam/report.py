@@ -122,6 +122,12 @@ def summary_lines(run: VioRun) -> list[str]:
            "closed_form": "closed form (p2o + gyro bias) refined by LM"}[ini.policy]
     lines.append(f"initialised at t = {ini.t:.2f} s by {how}, after {ini.attempts} closed-form attempt(s) "
                  f"({ini.elapsed * 1e3:.0f} ms spent initialising)")
+    if ini.failures:
+        from collections import Counter
+
+        counts = Counter(f[1] for f in ini.failures)
+        lines.append(f"attempts refused before that: {len(ini.failures)} from t = {ini.failures[0][0]:.2f} s ("
+                     + ", ".join(f"{k} {v}" for k, v in counts.most_common()) + ")")
     est = run.estimates
     ut = run.update_times() * 1e3
     n_kf = sum(e.keyframe for e in est)
