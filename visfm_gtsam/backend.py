@@ -2,26 +2,39 @@
 
 ``"numpy"`` is the reference implementation (vectorised numpy, readable, the
 one the equations in the docstrings map onto).  ``"numba"`` runs the same
-arithmetic in compiled loops (one pass over the observations, no temporaries)
-and is the default when numba imports; both agree to ~1e-9 (1e-7 on the ill-conditioned
-biased model; tested).
+arithmetic in compiled loops (one pass over the observations, no temporaries);
+both agree to ~1e-9 (1e-7 on the ill-conditioned biased model; tested).
 
 Resolution order: the ``backend=`` argument, then the ``VISFM_BACKEND``
-environment variable, then numba if available.  The first numba call of a
-process loads the kernels from numba's on-disk cache (compiling them once,
-a few seconds, on a fresh install); :func:`warm_up` does that eagerly.
+environment variable, then automatic:
+
+* numba's on-disk cache already holds the compiled kernels (any run after the
+  first): ``"numba"``;
+* the cache is cold (the first run after an install): the kernels are compiled
+  by a background process (a few seconds, on the other core) while this
+  process keeps using ``"numpy"``; once that process has finished, calls switch
+  to ``"numba"``, loading the kernels from the cache;
+* numba not importable: ``"numpy"``.
+
+:func:`warm_up` compiles (or loads) the kernels in this process, now.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 from .errors import InputError
 
-__all__ = ["resolve", "numba_available", "warm_up", "BACKENDS"]
+__all__ = ["resolve", "numba_available", "warm_up", "kernels_cached", "BACKENDS"]
 
 BACKENDS = ("numpy", "numba")
+_KERNELS = ("build_grid", "integrate", "eval_terms", "eval_velocity", "point_index", "p2o_accumulate",
+            "p2o_backsubstitute", "rotation_stats")
 _numba_ok: bool | None = None
+_auto: str | None = None          # decided automatic backend
+_warm_proc = None                 # background compilation process
 
 
 def numba_available() -> bool:
@@ -35,10 +48,53 @@ def numba_available() -> bool:
     return _numba_ok
 
 
+def kernels_cached() -> bool | None:
+    """Whether numba's on-disk cache holds every kernel for the current source (None: cannot tell)."""
+    if not numba_available():
+        return False
+    try:
+        from . import _kernels
+
+        return all(bool(getattr(_kernels, name)._cache._cache_file._load_index()) for name in _KERNELS)
+    except Exception:  # pragma: no cover - numba internals differ between versions
+        return None
+
+
+def _auto_backend() -> str:
+    global _auto, _warm_proc
+    if _auto is not None:
+        return _auto
+    if _warm_proc is not None:
+        if _warm_proc.poll() is None:
+            return "numpy"
+        ok = _warm_proc.returncode == 0
+        _warm_proc = None
+        _auto = "numba" if ok else "numpy"
+        return _auto
+    cached = kernels_cached()
+    if cached is None or cached:
+        _auto = "numba"
+        return _auto
+    try:
+        _warm_proc = subprocess.Popen([sys.executable, "-c", "from visfm_gtsam.backend import warm_up; warm_up()"],
+                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL)
+    except OSError:  # pragma: no cover - no subprocesses here: compile in-process on first use
+        _auto = "numba"
+        return _auto
+    return "numpy"
+
+
 def resolve(backend: str | None) -> str:
-    """The backend to use for an explicit choice or None (auto)."""
+    """The backend to use for an explicit choice or None (auto, see the module doc)."""
     if backend is None:
-        backend = os.environ.get("VISFM_BACKEND") or ("numba" if numba_available() else "numpy")
+        env = os.environ.get("VISFM_BACKEND")
+        if env:
+            backend = env
+        elif not numba_available():
+            return "numpy"
+        else:
+            return _auto_backend()
     if backend not in BACKENDS:
         raise InputError("backend", f"one of {BACKENDS} (or None)", repr(backend))
     if backend == "numba" and not numba_available():
@@ -47,7 +103,10 @@ def resolve(backend: str | None) -> str:
 
 
 def warm_up() -> None:
-    """Load (or compile) the numba kernels now rather than on the first solve."""
+    """Load (or compile) the numba kernels in this process now rather than on the first solve."""
+    global _auto
     if numba_available():
         from . import _kernels
         _kernels.warm_up()
+        if _warm_proc is None:
+            _auto = "numba"
