@@ -575,19 +575,19 @@ def rotation_stats(R):
 
 
 def warm_up() -> None:
-    """Compile/load every kernel once on a tiny problem."""
-    tg, w, f = build_grid(np.linspace(0.0, 0.1, 5), np.zeros((5, 3)), np.zeros((5, 3)), 0.01, 0.09, np.zeros(3))
-    tg = np.linspace(0.0, 0.1, 5)
-    w = np.zeros((5, 3))
-    f = np.tile(np.array([0.0, 0.0, 9.81]), (5, 1))
-    R, y, Vy, Sy, VR, SR = integrate(tg, w, f)
-    eval_terms(np.array([0.05]), tg, w, f, R, y, Vy, Sy, VR, SR)
-    eval_velocity(np.array([0.05]), tg, w, f, R, y, Vy, Sy, VR, SR)
-    pidx, ids, counts = point_index(np.array([3, 1, 3, 1], dtype=np.int64))
-    t = np.array([0.0, 0.0, 0.1, 0.1])
-    for nz in (6, 9):
-        A, b, K, k, q, cc, Bo, qs = p2o_accumulate(t, np.zeros(4, dtype=np.int64), pidx, ids.shape[0],
-                                                    np.zeros((4, 2)), np.eye(3)[None].copy(), np.zeros((1, 3)),
-                                                    0.0, nz, tg, w, f, R, y, Vy, Sy, VR, SR)
-        p2o_backsubstitute(t, pidx, q, cc, Bo, np.zeros((ids.shape[0], 3)), np.zeros(nz), 0.0, qs)
-    rotation_stats(R)
+    """Compile/load every kernel for the argument types the library passes (read-only arrays of the
+    data model, the solvers' own temporaries): a tiny mono and stereo window through the public calls."""
+    from .closed_form import NO_GATES, solve_p2o
+    from .kinematics import ImuKinematics
+    from .sim import SimSequence, make_rig, walking_trajectory
+
+    for stereo in (False, True):
+        seq = SimSequence(walking_trajectory(np.random.default_rng(0)), make_rig(stereo=stereo), duration=1.2,
+                          imu_rate=200.0)
+        w = seq.window(1, 5, 2, rng=np.random.default_rng(1), n_points=16).window
+        for acc_bias in (False, True):
+            solve_p2o(w, acc_bias=acc_bias, gates=NO_GATES, backend="numba")
+        kin = ImuKinematics(w.imu, w.t0, w.t_end, backend="numba")
+        for times in (w.obs.t, np.array(w.obs.t)):  # read-only (data model) and writable query times
+            kin.at(times)
+            kin.velocity_terms(times)
