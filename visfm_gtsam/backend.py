@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 from .errors import InputError
 
@@ -75,9 +76,12 @@ def _auto_backend() -> str:
     if cached is None or cached:
         _auto = "numba"
         return _auto
+    # run from the folder that holds this very package, so that the child imports the same files
+    # (numba keys its cache by the module's path) and not e.g. a source tree in the current directory
+    root = Path(__file__).resolve().parent.parent
     try:
         _warm_proc = subprocess.Popen([sys.executable, "-c", "from visfm_gtsam.backend import warm_up; warm_up()"],
-                                      stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                      cwd=root, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL)
     except OSError:  # pragma: no cover - no subprocesses here: compile in-process on first use
         _auto = "numba"
