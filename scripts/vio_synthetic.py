@@ -20,7 +20,7 @@ import argparse
 import numpy as np
 
 from visfm_gtsam.graph.smoother import SmootherConfig
-from visfm_gtsam.metrics import align_yaw_translation, ate_rmse
+from visfm_gtsam.metrics import ate_rmse, drift_errors
 from visfm_gtsam.pipeline import InitPolicyConfig, VioConfig, run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.stream import simulate_stream
@@ -46,17 +46,11 @@ def main(argv=None) -> int:
         run = run_vio(s.imu, s.rig, s.frames, cfg)
         est = run.estimates
         t = np.array([e.t for e in est])
-        p = np.array([e.p_w for e in est])
-        v = np.array([e.v_w for e in est])
         R_true, p_true = s.pose(t)
-        R, tr = align_yaw_translation(p, p_true, est[0].R_wb, R_true[0])
-        p_al = p_true @ R.T + tr
-        dist = float(np.sum(np.linalg.norm(np.diff(p_true, axis=0), axis=1)))
-        drift = float(np.linalg.norm(p[-1] - p_al[-1]))
-        v_rms = float(np.sqrt(np.mean(np.sum((v - s.velocity(t) @ R.T) ** 2, axis=1))))
-        print(f"| {name} | {dist:.1f} | {drift:.3f} | {100 * drift / dist:.2f} | {v_rms:.4f} | "
-              f"{ate_rmse(p, p_true):.3f} | {ate_rmse(run.smoothed['p_w'], p_true):.3f} | {run.init.t:.2f} | "
-              f"{run.real_time_factor:.1f} |")
+        e = drift_errors([x.p_w for x in est], [x.v_w for x in est], est[0].R_wb, p_true, s.velocity(t), R_true[0])
+        print(f"| {name} | {e['distance']:.1f} | {e['drift']:.3f} | {100 * e['drift_fraction']:.2f} | "
+              f"{e['velocity_rms']:.4f} | {e['ate']:.3f} | {ate_rmse(run.smoothed['p_w'], p_true):.3f} | "
+              f"{run.init.t:.2f} | {run.real_time_factor:.1f} |")
     return 0
 
 

@@ -6,7 +6,7 @@ import pytest
 from visfm_gtsam import InputError
 from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
 from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
-from visfm_gtsam.metrics import align_yaw_translation, ate_rmse
+from visfm_gtsam.metrics import drift_errors
 from visfm_gtsam.pipeline import InitPolicyConfig, VioConfig, run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig, static_trajectory
 from visfm_gtsam.sim.stream import simulate_stream
@@ -18,16 +18,9 @@ NOISE = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3, gyro_random_
 def _errors(stream, run):
     est = run.estimates
     t = np.array([e.t for e in est])
-    p = np.array([e.p_w for e in est])
-    v = np.array([e.v_w for e in est])
     R_true, p_true = stream.pose(t)
-    R, tr = align_yaw_translation(p, p_true, est[0].R_wb, R_true[0])
-    p_al = p_true @ R.T + tr
-    v_al = stream.velocity(t) @ R.T
-    dist = float(np.sum(np.linalg.norm(np.diff(p_true, axis=0), axis=1)))
-    drift = float(np.linalg.norm(p[-1] - p_al[-1]))
-    v_rms = float(np.sqrt(np.mean(np.sum((v - v_al) ** 2, axis=1))))
-    return drift, dist, v_rms, ate_rmse(p, p_true)
+    e = drift_errors([x.p_w for x in est], [x.v_w for x in est], est[0].R_wb, p_true, stream.velocity(t), R_true[0])
+    return e["drift"], e["distance"], e["velocity_rms"], e["ate"]
 
 
 @pytest.fixture(scope="module")

@@ -127,15 +127,10 @@ def integrate(tg, w, f):
 
 
 @njit(cache=True)
-def _eval_one(t, tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E):
+def _partial_step(t, tg, w, f, R, Rt, E, fo):
+    """Node k with tg[k] <= t < tg[k+1] and the partial step to t: fills R(t) into Rt and the
+    interpolated specific force into fo (3,); returns (k, d = t - tg[k]).  Needs >= 2 nodes."""
     n = tg.shape[0]
-    if n == 1:
-        for i in range(3):
-            St[i] = 0.0
-            for j in range(3):
-                Rt[i, j] = 1.0 if i == j else 0.0
-                Bt[i, j] = 0.0
-        return
     k = np.searchsorted(tg, t, side="right") - 1
     if k < 0:
         k = 0
@@ -150,12 +145,24 @@ def _eval_one(t, tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E):
     wz = w[k, 2] + a * (w[k + 1, 2] - w[k, 2])
     _rodrigues(0.5 * (w[k, 0] + wx) * d, 0.5 * (w[k, 1] + wy) * d, 0.5 * (w[k, 2] + wz) * d, E)
     _matmul3(R[k], E, Rt)
-    fx = f[k, 0] + a * (f[k + 1, 0] - f[k, 0])
-    fy = f[k, 1] + a * (f[k + 1, 1] - f[k, 1])
-    fz = f[k, 2] + a * (f[k + 1, 2] - f[k, 2])
+    for i in range(3):
+        fo[i] = f[k, i] + a * (f[k + 1, i] - f[k, i])
+    return k, d
+
+
+@njit(cache=True)
+def _eval_one(t, tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E, fo):
+    if tg.shape[0] == 1:
+        for i in range(3):
+            St[i] = 0.0
+            for j in range(3):
+                Rt[i, j] = 1.0 if i == j else 0.0
+                Bt[i, j] = 0.0
+        return
+    k, d = _partial_step(t, tg, w, f, R, Rt, E, fo)
     d2 = d * d / 6.0
     for i in range(3):
-        yt = Rt[i, 0] * fx + Rt[i, 1] * fy + Rt[i, 2] * fz
+        yt = Rt[i, 0] * fo[0] + Rt[i, 1] * fo[1] + Rt[i, 2] * fo[2]
         St[i] = Sy[k, i] + d * Vy[k, i] + d2 * (2.0 * y[k, i] + yt)
         for j in range(3):
             Bt[i, j] = SR[k, i, j] + d * VR[k, i, j] + d2 * (2.0 * R[k, i, j] + Rt[i, j])
@@ -169,8 +176,9 @@ def eval_terms(ts, tg, w, f, R, y, Vy, Sy, VR, SR):
     So = np.empty((m, 3))
     Bo = np.empty((m, 3, 3))
     E = np.empty((3, 3))
+    fo = np.empty(3)
     for i in range(m):
-        _eval_one(ts[i], tg, w, f, R, y, Vy, Sy, VR, SR, Ro[i], So[i], Bo[i], E)
+        _eval_one(ts[i], tg, w, f, R, y, Vy, Sy, VR, SR, Ro[i], So[i], Bo[i], E, fo)
     return Ro, So, Bo
 
 
@@ -185,6 +193,15 @@ def eval_velocity(ts, tg, w, f, R, y, Vy, Sy, VR, SR):
     Rt = np.empty((3, 3))
     if n == 1:
         return Vo, VRo
+    fo = np.empty(3)
+    for i in range(m):
+        k, d = _partial_step(ts[i], tg, w, f, R, Rt, E, fo)
+        for r in range(3):
+            yt = Rt[r, 0] * fo[0] + Rt[r, 1] * fo[1] + Rt[r, 2] * fo[2]
+            Vo[i, r] = Vy[k, r] + 0.5 * d * (y[k, r] + yt)
+            for c in range(3):
+                VRo[i, r, c] = VR[k, r, c] + 0.5 * d * (R[k, r, c] + Rt[r, c])
+    return Vo, VRo
     for i in range(m):
         t = ts[i]
         k = np.searchsorted(tg, t, side="right") - 1
@@ -354,6 +371,7 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
     Bt = np.zeros((3, 3))
     E = np.empty((3, 3))
     RC = np.empty((3, 3))
+    fo = np.empty(3)
     cvec = np.empty(3)
     csum = np.zeros(3)
     wv = np.empty(nz)
@@ -369,7 +387,7 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
             csum[0] = 0.0
             csum[1] = 0.0
             csum[2] = 0.0
-            _eval_one(t[n], tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E)
+            _eval_one(t[n], tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E, fo)
             last_t = t[n]
             last_cam = -1
             dt = t[n] - t0

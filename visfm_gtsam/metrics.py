@@ -12,7 +12,8 @@ import numpy as np
 
 from .lie import angle_between
 
-__all__ = ["velocity_error", "gravity_error_deg", "point_errors", "bias_error", "align_yaw_translation", "ate_rmse"]
+__all__ = ["velocity_error", "gravity_error_deg", "point_errors", "bias_error", "align_yaw_translation", "ate_rmse",
+           "drift_errors"]
 
 
 def velocity_error(v, v_true) -> float:
@@ -73,3 +74,21 @@ def ate_rmse(p_est, p_true) -> float:
     R, t = align_yaw_translation(p_est, p_true)
     d = np.asarray(p_est) - (np.asarray(p_true) @ R.T + t)
     return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+
+
+def drift_errors(p_est, v_est, R_est0, p_true, v_true, R_true0) -> dict:
+    """VIO errors against ground truth at the same times (world frames may differ by yaw + translation).
+
+    The truth is aligned at the first pose (the VIO gauge).  Returns
+    ``distance`` travelled (m, truth), final ``drift`` (m) and ``drift_fraction``,
+    ``velocity_rms`` (m/s) and ``ate`` (m, 4-DoF least-squares alignment).
+    """
+    p_est, v_est = np.asarray(p_est, float), np.asarray(v_est, float)
+    p_true, v_true = np.asarray(p_true, float), np.asarray(v_true, float)
+    R, t = align_yaw_translation(p_est, p_true, R_est0, R_true0)
+    p_al = p_true @ R.T + t
+    dist = float(np.sum(np.linalg.norm(np.diff(p_true, axis=0), axis=1)))
+    drift = float(np.linalg.norm(p_est[-1] - p_al[-1]))
+    v_rms = float(np.sqrt(np.mean(np.sum((v_est - v_true @ R.T) ** 2, axis=1))))
+    return {"distance": dist, "drift": drift, "drift_fraction": drift / max(dist, 1e-12), "velocity_rms": v_rms,
+            "ate": ate_rmse(p_est, p_true)}

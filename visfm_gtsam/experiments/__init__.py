@@ -24,7 +24,7 @@ from ..errors import ConfigError
 from .accuracy import (ACCURACY_COLUMNS, IntegrationTimeConfig, NoiseSweepConfig, accuracy_tasks, describe_windows,
                        execute_accuracy, report_accuracy)
 from ..config import apply_overrides, dump_yaml, from_mapping, load_config, to_mapping
-from .refinement import LM_COLUMNS, LmIterationsConfig, describe_lm, execute_lm, lm_tasks, report_lm
+from .refinement import LM_COLUMNS, LmIterationsConfig, execute_lm, lm_tasks, report_lm
 from .runner import Experiment, RunResult, read_results, run_experiment
 from .timing import TIMING_COLUMNS, TimingConfig, execute_timing, report_timing, timing_tasks
 
@@ -61,7 +61,7 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
                report=report_timing, default_jobs=1),
     Experiment(name="lm_iterations", title="Fig. 4: errors per LM iteration", config_cls=LmIterationsConfig,
                defaults=LmIterationsConfig, tasks=lm_tasks, execute=execute_lm, columns=LM_COLUMNS,
-               report=report_lm, describe=describe_lm),
+               report=report_lm, describe=describe_windows),
 )}
 
 

@@ -32,11 +32,11 @@ import numpy as np
 
 from ..closed_form import NO_GATES, solve_o2o, solve_p2o
 from ..errors import ConfigError
-from .accuracy import PixelNoise, SolverName, WindowsConfig, _ensure_warm
+from .accuracy import PixelNoise, SolverName, WindowsConfig, _ensure_warm, describe_windows
 from .scene import ImuConfig, RigConfig, SequenceConfig, build_sequence, realisation_seed, simulate, window_ids
 
 __all__ = ["LmSettings", "LmIterationsConfig", "LmTask", "LM_COLUMNS", "lm_tasks", "execute_lm", "summarise_lm",
-           "report_lm", "describe_lm"]
+           "report_lm", "describe_windows"]
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,10 @@ class LmIterationsConfig:
     noise: PixelNoise = field(default_factory=PixelNoise)
     lm: LmSettings = field(default_factory=LmSettings)
 
+    @property
+    def max_stride(self) -> int:
+        return self.windows.stride
+
 
 @dataclass(frozen=True)
 class LmTask:
@@ -107,21 +111,10 @@ LM_COLUMNS: tuple[tuple[str, type], ...] = (
 )
 
 
-def _window_ids(cfg: LmIterationsConfig):
-    seq = build_sequence(cfg.sequence, cfg.rig, cfg.imu)
-    return seq, window_ids(seq, cfg.windows.n_frames, cfg.windows.stride, cfg.windows.step, cfg.windows.min_speed,
-                           with_candidates=True)
-
-
-def describe_lm(cfg: LmIterationsConfig) -> dict:
-    _, (kept, cand) = _window_ids(cfg)
-    return {"windows_candidates": int(cand.size), "windows_used": int(kept.size),
-            "windows_discarded_slow": int(cand.size - kept.size)}
-
-
 def lm_tasks(cfg: LmIterationsConfig) -> list[LmTask]:
-    _, (kept, _) = _window_ids(cfg)
-    return [LmTask(cfg, int(w)) for w in kept]
+    seq = build_sequence(cfg.sequence, cfg.rig, cfg.imu)
+    ids = window_ids(seq, cfg.windows.n_frames, cfg.max_stride, cfg.windows.step, cfg.windows.min_speed)
+    return [LmTask(cfg, int(w)) for w in ids]
 
 
 def execute_lm(task: LmTask) -> list[dict]:

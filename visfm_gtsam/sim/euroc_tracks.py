@@ -43,7 +43,7 @@ import numpy as np
 from .._checks import finite_scalar
 from ..errors import InputError
 from ..types import Camera, ImuData, Rig, Window, observations_from_pixels
-from .scene import distort
+from .scene import add_pixel_noise, distort
 
 __all__ = ["EurocWindowTruth", "EurocTrackWindow", "euroc_window", "euroc_frame_times", "euroc_stream"]
 
@@ -306,13 +306,7 @@ def euroc_stream(data, *, rng: np.random.Generator, sigma_px: float = 0.5, n_lan
             uvs.append(uv[sel])
         cam_a = np.concatenate(cams).astype(np.int64)
         pid = np.concatenate(pids)
-        uvm = np.concatenate(uvs)
-        if sigma_px > 0:
-            uvm = uvm + rng.normal(0.0, sigma_px, uvm.shape)
-            for ci, cam in enumerate(rig.cameras):
-                m = cam_a == ci
-                uvm[m, 0] = np.clip(uvm[m, 0], 0, cam.width - 1)
-                uvm[m, 1] = np.clip(uvm[m, 1], 0, cam.height - 1)
+        uvm = add_pixel_noise(np.concatenate(uvs), cam_a, rig, sigma_px, rng)
         if pid.size == 0:
             frames.append(Frame(float(f), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 2))))
             continue

@@ -25,6 +25,7 @@ from ..types import Camera, ImuData, Observations, Rig, Window, observations_fro
 from .trajectory import Trajectory
 
 __all__ = ["ImuNoise", "sample_imu", "make_rig", "WindowTruth", "SimWindow", "SimSequence", "simulate_window",
+           "observe", "add_pixel_noise",
            "project_points", "distort"]
 
 
@@ -125,6 +126,37 @@ def project_points(traj: Trajectory, cam: Camera, P_w: np.ndarray, t: np.ndarray
     xyd = distort(xy, cam.dist)
     uv = xyd @ cam.K[:2, :2].T + cam.K[:2, 2]
     return uv, z
+
+
+def observe(traj: Trajectory, cam: Camera, P_w: np.ndarray, t_frame: float, *, near: float = 0.1,
+            far: float = np.inf, margin_px: float = 0.0, iterations: int = 6):
+    """Pixels (n, 2) and visibility (n,) of world points P_w (n, 3) in the frame that starts at t_frame.
+
+    Rolling shutter: each point is projected at its own row time
+    ``t_frame + row * row_time`` (fixed point over ``iterations`` projections).
+    Visible: depth in (near, far) and the pixel ``margin_px`` inside the image.
+    """
+    t = np.full(P_w.shape[0], float(t_frame))
+    for _ in range(iterations if cam.row_time > 0 else 1):
+        uv, z = project_points(traj, cam, P_w, t)
+        if cam.row_time > 0:
+            t = t_frame + np.clip(uv[:, 1], 0, cam.height - 1) * cam.row_time
+    vis = ((z > near) & (z < far) & (uv[:, 0] >= margin_px) & (uv[:, 1] >= margin_px)
+           & (uv[:, 0] <= cam.width - 1 - margin_px) & (uv[:, 1] <= cam.height - 1 - margin_px))
+    return uv, vis
+
+
+def add_pixel_noise(uv: np.ndarray, cam_idx: np.ndarray, rig: Rig, sigma_px: float,
+                    rng: np.random.Generator) -> np.ndarray:
+    """Gaussian pixel noise, clipped to each camera's image (a real detector reports pixels inside it)."""
+    if sigma_px <= 0:
+        return uv
+    out = uv + rng.normal(0.0, sigma_px, uv.shape)
+    for ci, cam in enumerate(rig.cameras):
+        m = cam_idx == ci
+        out[m, 0] = np.clip(out[m, 0], 0, cam.width - 1)
+        out[m, 1] = np.clip(out[m, 1], 0, cam.height - 1)
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -243,13 +275,7 @@ def simulate_window(traj: Trajectory, rig: Rig, frame_times, *, rng: np.random.G
     rows_t, rows_cam, rows_pid, rows_uv = [], [], [], []
     for f in ft:
         for ci, cam in enumerate(rig.cameras):
-            t = np.full(P_w.shape[0], f)
-            for _ in range(6 if cam.row_time > 0 else 1):
-                uvp, z = project_points(traj, cam, P_w, t)
-                if cam.row_time > 0:
-                    t = f + np.clip(uvp[:, 1], 0, cam.height - 1) * cam.row_time
-            vis = (z > 0.1) & (uvp[:, 0] >= 0) & (uvp[:, 1] >= 0) & \
-                  (uvp[:, 0] <= cam.width - 1) & (uvp[:, 1] <= cam.height - 1)
+            uvp, vis = observe(traj, cam, P_w, f)
             rows_t.append(np.full(int(vis.sum()), f))
             rows_cam.append(np.full(int(vis.sum()), ci))
             rows_pid.append(pids[vis])
@@ -257,14 +283,7 @@ def simulate_window(traj: Trajectory, rig: Rig, frame_times, *, rng: np.random.G
     frame_t = np.concatenate(rows_t)
     cam_idx = np.concatenate(rows_cam)
     pid = np.concatenate(rows_pid)
-    uvm = np.concatenate(rows_uv)
-    if sigma_px > 0:
-        uvm = uvm + rng.normal(0.0, sigma_px, uvm.shape)
-        # keep measured pixels inside the image (a real detector would)
-        for ci, cam in enumerate(rig.cameras):
-            m = cam_idx == ci
-            uvm[m, 0] = np.clip(uvm[m, 0], 0, cam.width - 1)
-            uvm[m, 1] = np.clip(uvm[m, 1], 0, cam.height - 1)
+    uvm = add_pixel_noise(np.concatenate(rows_uv), cam_idx, rig, sigma_px, rng)
     # drop points seen only once
     ids, inv, cnt = np.unique(pid, return_inverse=True, return_counts=True)
     keep = cnt[inv] >= 2

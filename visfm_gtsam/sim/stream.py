@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..types import Frame, ImuData, Observations, Rig, Window, observations_from_frames
-from .scene import ImuNoise, _pixels_to_obs, make_rig, project_points, sample_imu
+from .scene import ImuNoise, _pixels_to_obs, add_pixel_noise, make_rig, observe, sample_imu
 from .trajectory import Trajectory, walking_trajectory
 
 __all__ = ["Frame", "SimStream", "simulate_stream"]
@@ -80,13 +80,7 @@ def simulate_stream(rng: np.random.Generator, *, duration: float = 30.0, fps: fl
         tf = k / fps
         cams, pids, xys = [], [], []
         for ci, cam in enumerate(rig.cameras):
-            t = np.full(cand.shape[0], tf)
-            for _ in range(4 if cam.row_time > 0 else 1):
-                uv, z = project_points(traj, cam, cand, t)
-                if cam.row_time > 0:
-                    t = tf + np.clip(uv[:, 1], 0, cam.height - 1) * cam.row_time
-            vis = (z > 0.3) & (z < max_range) & (uv[:, 0] >= margin_px) & (uv[:, 1] >= margin_px) & \
-                  (uv[:, 0] <= cam.width - 1 - margin_px) & (uv[:, 1] <= cam.height - 1 - margin_px)
+            uv, vis = observe(traj, cam, cand, tf, near=0.3, far=max_range, margin_px=margin_px, iterations=4)
             cams.append(np.full(int(vis.sum()), ci))
             pids.append(np.flatnonzero(vis))
             xys.append(uv[vis])
@@ -97,9 +91,7 @@ def simulate_stream(rng: np.random.Generator, *, duration: float = 30.0, fps: fl
         sel = np.isin(pid, keep_ids)
         cam_a = np.concatenate(cams)[sel]
         pid = pid[sel]
-        uv = np.concatenate(xys)[sel]
-        if sigma_px > 0:
-            uv = uv + rng.normal(0.0, sigma_px, uv.shape)
+        uv = add_pixel_noise(np.concatenate(xys)[sel], cam_a, rig, sigma_px, rng)
         obs = _pixels_to_obs(rig, np.full(pid.shape[0], tf), cam_a, pid, uv)
         frames.append(Frame(tf, obs.cam, obs.point_id, obs.xy, obs.t))
     return SimStream(traj=traj, rig=rig, imu=imu, frames=frames, landmarks_w=cand, imu_noise=imu_noise)
