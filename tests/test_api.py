@@ -57,3 +57,23 @@ def test_readme_python_example_runs():
             last = sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
     assert last is not None and np.all(np.isfinite(last.p_w))
     assert sm.covariance()["pose"].shape == (6, 6) and sm.keyframe_states()["t"].size > 3
+
+
+def test_raise_for_status_turns_a_status_into_an_exception():
+    import pickle
+
+    import pytest
+
+    from visfm_gtsam import DegenerateWindowError, Status, solve_p2o
+    from visfm_gtsam.sim import SimSequence, constant_velocity_trajectory, make_rig, walking_trajectory
+
+    seq = SimSequence(constant_velocity_trajectory(), make_rig(stereo=False), duration=2.0)
+    res = solve_p2o(seq.window(5, 7, 3, rng=np.random.default_rng(0)).window)
+    assert not res.ok
+    with pytest.raises(DegenerateWindowError) as e:
+        res.raise_for_status()
+    assert e.value.status is res.status and e.value.reason == res.reason and str(res.status) in str(e.value)
+    assert pickle.loads(pickle.dumps(e.value)).status == res.status
+    good = SimSequence(walking_trajectory(np.random.default_rng(0)), make_rig(), duration=2.0).window(
+        5, 5, 3, rng=np.random.default_rng(1)).window
+    assert solve_p2o(good).raise_for_status().status is Status.OK

@@ -52,4 +52,16 @@ class ConfigError(InputError):
 
 
 class DegenerateWindowError(VisfmError):
-    """Raised only by helpers that cannot return a status (the solvers never raise it)."""
+    """An expected failure turned into an exception on request (``result.raise_for_status()``).
+
+    The solvers and the refinement never raise it themselves: they return
+    ``ok=False`` with a status and a reason, which this error carries.
+    """
+
+    def __init__(self, status, reason: str = ""):
+        self.status = status
+        self.reason = reason
+        super().__init__(f"{status}: {reason}" if reason else str(status))
+
+    def __reduce__(self):
+        return (type(self), (self.status, self.reason))

@@ -43,7 +43,7 @@ from .backend import resolve
 from .errors import InputError
 from ._checks import finite_scalar, float_array
 
-__all__ = ["KinematicTerms", "Kinematics", "ImuKinematics", "integrate_imu"]
+__all__ = ["KinematicTerms", "Kinematics", "ImuKinematics"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -221,8 +221,3 @@ def _lerp_sample(imu: ImuData, t: float) -> tuple[np.ndarray, np.ndarray]:
     a = min(max(a, 0.0), 1.0)
     return (imu.gyro[j] + a * (imu.gyro[j + 1] - imu.gyro[j]),
             imu.acc[j] + a * (imu.acc[j + 1] - imu.acc[j]))
-
-
-def integrate_imu(imu: ImuData, t0: float, t_end: float, gyro_bias=None, backend: str | None = None) -> ImuKinematics:
-    """Shorthand for :class:`ImuKinematics`."""
-    return ImuKinematics(imu, t0, t_end, gyro_bias, backend)

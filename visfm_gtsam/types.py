@@ -575,6 +575,13 @@ class ClosedFormResult:
     inliers: np.ndarray | None = None
     diagnostics: ClosedFormDiagnostics = field(default_factory=ClosedFormDiagnostics)
 
+    def raise_for_status(self) -> "ClosedFormResult":
+        """Return self if ok, else raise :class:`DegenerateWindowError` with the status and reason."""
+        if not self.ok:
+            from .errors import DegenerateWindowError
+            raise DegenerateWindowError(self.status, self.reason)
+        return self
+
     def point(self, point_id: int) -> np.ndarray:
         """Position (3,) of one landmark in RCS."""
         i = np.searchsorted(self.point_ids, point_id)

@@ -128,6 +128,13 @@ class RefineResult:
     def keyframe_times(self) -> np.ndarray:
         return self.window_graph.keyframe_times
 
+    def raise_for_status(self) -> "RefineResult":
+        """Return self if ok, else raise :class:`DegenerateWindowError` with the status and reason."""
+        if not self.ok:
+            from ..errors import DegenerateWindowError
+            raise DegenerateWindowError(self.status, self.reason)
+        return self
+
     @property
     def n_keyframes(self) -> int:
         return int(self.window_graph.keyframe_times.shape[0])
