@@ -51,8 +51,11 @@ caller's observations:
   (the median-based threshold assumes a majority of inliers).  If every track
   is rejected: ``OUTLIERS`` with the last solution's numbers.
 
-On a clean window the cost is one solve plus one scoring pass (measured ratio
-in README "Robustness").
+On a clean window the cost is one solve plus one scoring pass; with p2o the
+first scoring uses the solver's own point-to-ray residuals and depths
+(``atan2(|r|, depth)`` is the angular error of step 3), so a clean window
+costs one solve and a few vector operations (measured ratio in README
+"Robustness").
 """
 
 from __future__ import annotations
@@ -69,9 +72,9 @@ from .._checks import describe, finite_scalar
 from ..backend import resolve
 from ..errors import InputError
 from ..types import ClosedFormResult, Status, Window
-from .common import check_common_args, make_kinematics, terms_at
+from .common import Prepared, check_common_args, make_kinematics, prepare
 from .gates import NO_GATES, QualityGates
-from .p2o import inv_sym3
+from .p2o import camera_positions, inv_sym3
 
 __all__ = ["OutlierConfig", "solve_with_outliers", "angular_errors"]
 
@@ -149,62 +152,58 @@ def _pairs(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(eq=False)
 class _Scorer:
-    """Per-observation geometry that does not depend on the solution (computed once)."""
+    """Per-observation geometry that does not depend on the solution (computed once).
+
+    The solvers' own pre-processing (:func:`.common.prepare`: bearings in RCS,
+    eq. (4) terms per distinct time and camera, track structure) plus the focal
+    length of each observation's camera.
+    """
 
     window: Window
-    dt: np.ndarray        # (U,) distinct observation times relative to t0
-    inv: np.ndarray       # (N,) observation -> distinct time
-    R_u: np.ndarray       # (U, 3, 3) IMU-to-RCS
-    S_u: np.ndarray       # (U, 3)
-    B_u: np.ndarray       # (U, 3, 3)
-    q: np.ndarray         # (N, 3) unit bearings in RCS
-    lever: np.ndarray     # (N, 3) R_I p_imu_cam in RCS
+    prep: Prepared
     focal: np.ndarray     # (N,) px per radian of each observation's camera
-    obs_pid: np.ndarray   # (N,) point id of each observation
 
-    # track structure, computed on first use (a clean window never needs it)
+    @property
+    def q(self) -> np.ndarray:
+        """(N, 3) unit bearings in RCS."""
+        return self.prep.q
+
+    @property
+    def obs_pid(self) -> np.ndarray:
+        return self.window.obs.point_id
+
+    @property
+    def pids(self) -> np.ndarray:
+        """(M,) sorted distinct point ids of the window."""
+        return self.prep.point_ids
+
+    @property
+    def pinv(self) -> np.ndarray:
+        """(N,) observation -> track."""
+        return self.prep.pid_inv
+
     @functools.cached_property
-    def _tracks(self):
-        pids, pinv, counts = np.unique(self.obs_pid, return_inverse=True, return_counts=True)
-        order = np.argsort(pinv, kind="stable")
-        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
-        return pids, pinv, order, starts, counts
+    def order(self) -> np.ndarray:
+        """(N,) observations sorted by track."""
+        return np.arange(self.prep.n) if self.prep.order is None else self.prep.order
 
-    pids = property(lambda self: self._tracks[0])      # (M,) sorted distinct point ids of the window
-    pinv = property(lambda self: self._tracks[1])      # (N,) observation -> track
-    order = property(lambda self: self._tracks[2])     # (N,) observations sorted by track
-    starts = property(lambda self: self._tracks[3])    # (M,) segment starts in that order
-    counts = property(lambda self: self._tracks[4])    # (M,) observations per track
+    @property
+    def starts(self) -> np.ndarray:
+        return self.prep.starts
+
+    @property
+    def counts(self) -> np.ndarray:
+        return self.prep.counts
 
     @classmethod
     def build(cls, window: Window, kin, focal_px: float) -> "_Scorer":
-        obs, rig = window.obs, window.rig
-        tu, inv = np.unique(obs.t, return_inverse=True)
-        terms = terms_at(kin, tu)
-        R_u = np.asarray(terms.R, dtype=float)
-        C = len(rig)
-        # camera rotation and lever arm once per distinct (time, camera) pair
-        pair, pinv_c = np.unique(inv * C + obs.cam, return_inverse=True) if C > 1 else (inv, None)
-        ut, uc = (pair // C, pair % C) if C > 1 else (np.arange(tu.shape[0]), np.zeros(tu.shape[0], dtype=np.int64))
-        R_ic = np.stack([c.R_imu_cam for c in rig.cameras])
-        p_ic = np.stack([c.p_imu_cam for c in rig.cameras])
-        R_pair = R_u[ut] @ R_ic[uc]
-        lever_pair = np.einsum("nij,nj->ni", R_u[ut], p_ic[uc])
-        sel = inv if C == 1 else pinv_c
-        u = np.empty((len(obs), 3))
-        u[:, :2] = obs.xy
-        u[:, 2] = 1.0
-        u /= np.sqrt(np.einsum("ni,ni->n", u, u))[:, None]
-        q = np.einsum("nij,nj->ni", R_pair[sel], u)
+        rig = window.rig
         f_cam = np.array([0.5 * (c.K[0, 0] + c.K[1, 1]) if c.K is not None else focal_px for c in rig.cameras])
-        return cls(window, np.asarray(terms.dt, dtype=float), inv, R_u, np.asarray(terms.S, dtype=float),
-                   np.asarray(terms.B, dtype=float), q, lever_pair[sel], f_cam[obs.cam], obs.point_id)
+        return cls(window, prepare(window, kin), f_cam[window.obs.cam])
 
     def camera_positions(self, v0, g0, b_a) -> np.ndarray:
         """p_C (N, 3) in RCS: p_I + R_I p_imu_cam with p_I = dt v0 + dt^2/2 g0 + S - B b_a (eq. 3)."""
-        dt = self.dt
-        p_u = dt[:, None] * v0 + (0.5 * dt * dt)[:, None] * g0 + self.S_u - self.B_u @ b_a
-        return p_u[self.inv] + self.lever
+        return camera_positions(self.prep, np.concatenate([v0, g0, b_a]))
 
     def segment_sum(self, X: np.ndarray) -> np.ndarray:
         return np.add.reduceat(X[self.order], self.starts, axis=0)
@@ -418,11 +417,25 @@ def solve_with_outliers(solver, window: Window, *, acc_bias: bool, gravity, gyro
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
     if gates is not None and not isinstance(gates, QualityGates):
         raise InputError("gates", "a QualityGates or None", describe(gates))
+    obs = window.obs
+    n = len(obs)
+    first = None
+    if solver.__name__ == "solve_p2o" and config.ransac_trials == 0:
+        # fast path: p2o's own point-to-ray residuals r and depths give the angular errors of step 3
+        # (atan2(|r|, depth) against the solver's points and cameras); a clean window stops here
+        from .p2o import _solve
+
+        first, r = _solve(window, acc_bias, gravity, bg, kinematics, gates, backend)
+        if _finite(first):
+            f_cam = np.array([0.5 * (c.K[0, 0] + c.K[1, 1]) if c.K is not None else config.focal_px
+                              for c in window.rig.cameras])
+            err = np.arctan2(np.sqrt(np.einsum("ni,ni->n", r, r)), first.depths) * f_cam[obs.cam]
+            thr = max(config.n_sigma * float(np.median(err)) / _RAYLEIGH_MEDIAN, config.floor_px)
+            if np.all(err <= thr):
+                return _assemble(first, window, None, np.ones(n, dtype=bool), 0, thr, config, t_start)
     be = resolve(backend)
     kin = make_kinematics(window, kinematics, bg, be if kinematics is None else "numpy")
     sc = _Scorer.build(window, kin, config.focal_px)
-    obs = window.obs
-    n = len(obs)
     kw = dict(acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias, kinematics=kinematics, gates=gates,
               backend=backend)
 
@@ -434,7 +447,7 @@ def solve_with_outliers(solver, window: Window, *, acc_bias: bool, gravity, gyro
         seed_mask, _ = _ransac(solver, window, sc, kin, config, acc_bias, gamma)
         if seed_mask is not None and seed_mask.any():
             inl = seed_mask
-    res = solve_on(inl)
+    res = first if first is not None else solve_on(inl)
     iterations = 0
     thr = float("nan")
     while True:
@@ -452,7 +465,7 @@ def solve_with_outliers(solver, window: Window, *, acc_bias: bool, gravity, gyro
     return _assemble(res, window, sc, inl, iterations, thr, config, t_start)
 
 
-def _assemble(res: ClosedFormResult, window: Window, sc: _Scorer, inl: np.ndarray, iterations: int, thr: float,
+def _assemble(res: ClosedFormResult, window: Window, sc: "_Scorer | None", inl: np.ndarray, iterations: int, thr: float,
               cfg: OutlierConfig, t_start: float) -> ClosedFormResult:
     n = inl.shape[0]
     n_out = int(n - inl.sum())
