@@ -178,6 +178,18 @@ def gravity_aligned_rotation(g0: np.ndarray) -> np.ndarray:
     return np.stack([x, y, up])  # rows: W axes in RCS coordinates
 
 
+def projection_noises(rig, pixel_sigma: float, cauchy_k: float | None, default_focal: float) -> list:
+    """Per camera: ``Robust(Cauchy(k), Isotropic(2, pixel_sigma / fx))`` for normalized-plane measurements
+    (plain isotropic when ``cauchy_k`` is None); fx from K, else ``default_focal``."""
+    out = []
+    for cam in rig.cameras:
+        fx = float(cam.K[0, 0]) if cam.K is not None else default_focal
+        base = gtsam.noiseModel.Isotropic.Sigma(2, pixel_sigma / fx)
+        out.append(base if cauchy_k is None else
+                   gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(cauchy_k), base))
+    return out
+
+
 def make_preintegration_params(noise: ImuNoiseModel, gravity: float) -> gtsam.PreintegrationCombinedParams:
     p = gtsam.PreintegrationCombinedParams.MakeSharedU(gravity)
     I3 = np.eye(3)
@@ -359,12 +371,7 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
         j = int(np.searchsorted(seed_ids, pid))
         values.insert(L(int(pid)), pts_w[j])
     cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
-    noises = []
-    for cam in window.rig.cameras:
-        fx = float(cam.K[0, 0]) if cam.K is not None else config.default_focal
-        base = gtsam.noiseModel.Isotropic.Sigma(2, config.pixel_sigma / fx)
-        noises.append(base if config.cauchy_k is None else
-                      gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(config.cauchy_k), base))
+    noises = projection_noises(window.rig, config.pixel_sigma, config.cauchy_k, config.default_focal)
     T_ic = [gtsam.Pose3(c.T_imu_cam) for c in window.rig.cameras]
     sel = np.flatnonzero(mask)
     sensor_cache: dict = {}

@@ -58,7 +58,7 @@ from .._checks import describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..types import MAX_NORMALIZED_COORD, ImuData, Rig, Window
-from .build import ImuNoiseModel, check_bool, check_landmark_ids, make_preintegration_params, preintegrate
+from .build import projection_noises, ImuNoiseModel, check_bool, check_landmark_ids, make_preintegration_params, preintegrate
 from .refine import GTSAM_ERRORS, RefineResult
 
 __all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother", "check_frame"]
@@ -193,11 +193,7 @@ class VioSmoother:
         self._R_ic = rig.R_imu_cam
         self._p_ic = rig.p_imu_cam
         self._focal = [float(c.K[0, 0]) if c.K is not None else config.default_focal for c in rig.cameras]
-        self._noise = []
-        for f in self._focal:
-            base = gtsam.noiseModel.Isotropic.Sigma(2, config.pixel_sigma / f)
-            self._noise.append(base if config.cauchy_k is None else gtsam.noiseModel.Robust.Create(
-                gtsam.noiseModel.mEstimator.Cauchy.Create(config.cauchy_k), base))
+        self._noise = projection_noises(rig, config.pixel_sigma, config.cauchy_k, config.default_focal)
         self._cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
         self._imu_t: list = []
         self._imu_w: list = []
