@@ -163,19 +163,24 @@ class ImuKinematics:
             m = t.shape[0]
             return KinematicTerms(t - self.t0, np.broadcast_to(np.eye(3), (m, 3, 3)).copy(),
                                   np.zeros((m, 3)), np.zeros((m, 3, 3)))
-        k = np.clip(np.searchsorted(tg, t, side="right") - 1, 0, n - 2)
-        d = np.clip(t - tg[k], 0.0, None)
-        hk = tg[k + 1] - tg[k]
-        a = (d / hk)[:, None]
-        w_t = self._w[k] + a * (self._w[k + 1] - self._w[k])
-        f_t = self._f[k] + a * (self._f[k + 1] - self._f[k])
+        k, d, R_t, y_t = self._partial_step(t)
         Rk = self._R[k]
-        R_t = Rk @ so3_exp(0.5 * (self._w[k] + w_t) * d[:, None])
-        y_t = np.einsum("nij,nj->ni", R_t, f_t)
         d2 = (d * d / 6.0)
         S = self._Sy[k] + d[:, None] * self._Vy[k] + d2[:, None] * (2.0 * self._y[k] + y_t)
         B = self._SR[k] + d[:, None, None] * self._VR[k] + d2[:, None, None] * (2.0 * Rk + R_t)
         return KinematicTerms(t - self.t0, R_t, S, B)
+
+    def _partial_step(self, t: np.ndarray):
+        """Node k with grid[k] <= t < grid[k+1], d = t - grid[k], R(t) and y(t) = R(t) f(t) from the
+        interpolated samples (the partial step of the module doc, step 4).  Needs >= 2 nodes."""
+        tg = self._grid
+        k = np.clip(np.searchsorted(tg, t, side="right") - 1, 0, tg.shape[0] - 2)
+        d = np.clip(t - tg[k], 0.0, None)
+        a = (d / (tg[k + 1] - tg[k]))[:, None]
+        w_t = self._w[k] + a * (self._w[k + 1] - self._w[k])
+        f_t = self._f[k] + a * (self._f[k + 1] - self._f[k])
+        R_t = self._R[k] @ so3_exp(0.5 * (self._w[k] + w_t) * d[:, None])
+        return k, d, R_t, np.einsum("nij,nj->ni", R_t, f_t)
 
     def velocity_terms(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(Vy (n, 3), VR (n, 3, 3)): single integrals of R f and R at absolute times t.
@@ -190,13 +195,7 @@ class ImuKinematics:
         n = tg.shape[0]
         if n == 1:
             return np.zeros((t.shape[0], 3)), np.zeros((t.shape[0], 3, 3))
-        k = np.clip(np.searchsorted(tg, t, side="right") - 1, 0, n - 2)
-        d = np.clip(t - tg[k], 0.0, None)
-        a = (d / (tg[k + 1] - tg[k]))[:, None]
-        w_t = self._w[k] + a * (self._w[k + 1] - self._w[k])
-        f_t = self._f[k] + a * (self._f[k + 1] - self._f[k])
-        R_t = self._R[k] @ so3_exp(0.5 * (self._w[k] + w_t) * d[:, None])
-        y_t = np.einsum("nij,nj->ni", R_t, f_t)
+        k, d, R_t, y_t = self._partial_step(t)
         Vy = self._Vy[k] + 0.5 * d[:, None] * (self._y[k] + y_t)
         VR = self._VR[k] + 0.5 * d[:, None, None] * (self._R[k] + R_t)
         return Vy, VR

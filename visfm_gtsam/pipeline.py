@@ -22,6 +22,7 @@ report (which policy fired, when, attempts, timings).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -400,9 +401,7 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
     Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu,
     g0_imu, acc_bias, gyro_bias, iterations, solver; plus details).
     """
-    from .io import load_recording
-
-    from .io import Recording
+    from .io import Recording, load_recording
 
     for name, v in (("frames", frames), ("stride", stride)):
         if isinstance(v, bool) or not isinstance(v, int) or v < (3 if name == "frames" else 1):
@@ -431,7 +430,6 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
     ba = None
     if known_acc_bias is not None:
         from ._checks import float_array
-        import dataclasses
 
         ba = float_array("--acc-bias", known_acc_bias, (3,))
         imu = ImuData(imu.t, imu.gyro, imu.acc - ba)
