@@ -33,11 +33,17 @@ __all__ = [
     "ClosedFormDiagnostics",
     "ClosedFormResult",
     "observations_from_pixels",
+    "undistort_pixels",
+    "distort_normalized",
+    "CAMERA_MODELS",
     "Frame",
     "frames_from_observations",
     "observations_from_frames",
 ]
 
+
+#: Lens models of :class:`Camera` (``Camera.model``).
+CAMERA_MODELS = ("radtan", "equidistant")
 
 #: Largest accepted |x/z| or |y/z| of an observation: beyond it the bearing is within
 #: 0.06 deg of the image plane, which no pinhole measurement produces.
@@ -101,10 +107,13 @@ class Camera:
     """One camera of the rig.
 
     T_imu_cam (4, 4): pose of the camera in the IMU frame.
-    K (3, 3) pinhole intrinsics in pixels, dist OpenCV distortion coefficients
-    (k1, k2, p1, p2[, k3, ...]) -- both only needed to convert pixels.
+    K (3, 3) pinhole intrinsics in pixels, dist distortion coefficients -- both
+    only needed to convert pixels.
     width, height: image size in pixels (optional).
     row_time: rolling-shutter readout time per image row, s (0 = global shutter).
+    model: the lens model of ``dist``: ``"radtan"`` (OpenCV's radial-tangential,
+    (k1, k2, p1, p2[, k3, ...]), Kalibr's ``radtan``) or ``"equidistant"``
+    (OpenCV's fisheye model, (k1, k2, k3, k4), Kalibr's ``equidistant``).
     """
 
     T_imu_cam: np.ndarray
@@ -113,6 +122,7 @@ class Camera:
     width: int | None = None
     height: int | None = None
     row_time: float = 0.0
+    model: str = "radtan"
 
     def __post_init__(self):
         T = float_array("camera.T_imu_cam", self.T_imu_cam, (4, 4))
@@ -130,10 +140,14 @@ class Camera:
                 raise InputError("camera.K", "upper-triangular intrinsics with fx, fy > 0 and K[2,2] = 1",
                                  f"{K.tolist()}")
             _set(self, "K", K)
+        if self.model not in CAMERA_MODELS:
+            raise InputError("camera.model", f"one of {CAMERA_MODELS}", describe(self.model))
         if self.dist is not None:
             d = float_array("camera.dist", np.ravel(self.dist) if not np.isscalar(self.dist) else self.dist, (None,))
-            if d.shape[0] not in (4, 5, 8, 12, 14):
+            if self.model == "radtan" and d.shape[0] not in (4, 5, 8, 12, 14):
                 raise InputError("camera.dist", "4, 5, 8, 12 or 14 OpenCV coefficients", f"{d.shape[0]}")
+            if self.model == "equidistant" and d.shape[0] != 4:
+                raise InputError("camera.dist", "4 equidistant (fisheye) coefficients k1..k4", f"{d.shape[0]}")
             _set(self, "dist", d)
         for name in ("width", "height"):
             v = getattr(self, name)
@@ -154,6 +168,18 @@ class Camera:
     @property
     def rolling_shutter(self) -> bool:
         return self.row_time > 0
+
+    @property
+    def focal_px(self) -> float | None:
+        """Mean focal length (fx + fy) / 2, px per unit of normalized coordinate; None without K."""
+        if self.K is None:
+            return None
+        return 0.5 * float(self.K[0, 0] + self.K[1, 1])
+
+    def focal_or(self, default_px: float) -> float:
+        """:attr:`focal_px`, or ``default_px`` for a camera without intrinsics."""
+        f = self.focal_px
+        return float(default_px) if f is None else f
 
 
 @dataclass(frozen=True, eq=False)
@@ -283,6 +309,72 @@ class Observations:
         return b / np.linalg.norm(b, axis=1, keepdims=True)
 
 
+def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """Undistorted normalized coordinates (n, 2) of distorted pixels uv (n, 2) of ``camera``.
+
+    radtan: ``cv2.undistortPoints`` iterated to 1e-12.  equidistant (OpenCV's fisheye
+    model, theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)):
+    Newton on theta, agreeing with ``cv2.fisheye.distortPoints`` to ~1e-13 px.  An
+    equidistant pixel whose ray is 90 deg or more from the optical axis has no
+    normalized coordinates: it comes back as NaN, and callers must reject it
+    (``observations_from_pixels`` raises InputError).
+    """
+    import cv2  # local: keeps import of the data model light
+
+    if camera.K is None:
+        raise InputError("camera.K", "intrinsics to convert pixels", "None")
+    pts = np.ascontiguousarray(np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2))
+    if pts.shape[0] == 0:
+        return np.zeros((0, 2))
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
+    if camera.model == "equidistant":
+        dist = camera.dist if camera.dist is not None else np.zeros(4)
+        # Ray angle theta from the distorted radius: theta_d = theta (1 + k1 theta^2 + ...).
+        K = camera.K
+        xd = (pts[:, 0, 0] - K[0, 2] - K[0, 1] / K[1, 1] * (pts[:, 0, 1] - K[1, 2])) / K[0, 0]
+        yd = (pts[:, 0, 1] - K[1, 2]) / K[1, 1]
+        theta_d = np.hypot(xd, yd)
+        theta = theta_d.copy()
+        for _ in range(30):
+            t2 = theta * theta
+            f = theta * (1 + t2 * (dist[0] + t2 * (dist[1] + t2 * (dist[2] + t2 * dist[3])))) - theta_d
+            df = 1 + t2 * (3 * dist[0] + t2 * (5 * dist[1] + t2 * (7 * dist[2] + t2 * 9 * dist[3])))
+            theta = theta - f / np.where(np.abs(df) < 1e-12, 1e-12, df)
+        scale = np.where(theta_d > 1e-12, np.tan(np.clip(theta, 0, None)) / np.where(theta_d > 1e-12, theta_d, 1), 1.0)
+        xy = np.stack([xd * scale, yd * scale], axis=-1)
+        xy[theta >= np.pi / 2 - 1e-6] = np.nan
+        return xy
+    dist = camera.dist if camera.dist is not None else np.zeros(4)
+    return cv2.undistortPoints(pts, camera.K, dist, criteria=crit).reshape(-1, 2)
+
+
+def distort_normalized(camera: Camera, xy: np.ndarray) -> np.ndarray:
+    """Pixels (n, 2) of undistorted normalized coordinates xy (n, 2): the inverse of
+    :func:`undistort_pixels` (OpenCV's radtan or equidistant model)."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    if camera.K is None:
+        raise InputError("camera.K", "intrinsics to convert to pixels", "None")
+    d = np.zeros(8) if camera.dist is None else camera.dist
+    x, y = xy[:, 0], xy[:, 1]
+    if camera.model == "equidistant":
+        r = np.hypot(x, y)
+        th = np.arctan(r)
+        t2 = th * th
+        thd = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3]))))
+        s = np.where(r > 1e-12, thd / np.where(r > 1e-12, r, 1), 1.0)
+        xd, yd = x * s, y * s
+    else:
+        dd = np.zeros(5)
+        dd[: min(5, d.shape[0])] = d[:5]
+        k1, k2, p1, p2, k3 = dd
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 ** 3
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+    K = camera.K
+    return np.stack([K[0, 0] * xd + K[0, 1] * yd + K[0, 2], K[1, 1] * yd + K[1, 2]], axis=-1)
+
+
 def observations_from_pixels(rig: Rig, frame_t, cam, point_id, uv) -> Observations:
     """Observations from distorted pixel measurements.
 
@@ -293,8 +385,6 @@ def observations_from_pixels(rig: Rig, frame_t, cam, point_id, uv) -> Observatio
 
     frame_t (N,) time of the first image row, s; cam (N,); point_id (N,); uv (N, 2) px.
     """
-    import cv2  # local: keeps import of the data model light
-
     if not isinstance(rig, Rig):
         raise InputError("rig", "a Rig", describe(rig))
     sizes: dict = {}
@@ -319,10 +409,12 @@ def observations_from_pixels(rig: Rig, frame_t, cam, point_id, uv) -> Observatio
                 i = int(np.flatnonzero(m)[np.argmax(out)])
                 raise InputError("uv", f"pixels inside the {camera.width}x{camera.height} image of camera {int(c)}",
                                  f"{uv[i].tolist()} at index {i}")
-        dist = camera.dist if camera.dist is not None else np.zeros(4)
-        und = cv2.undistortPoints(uv[m].reshape(-1, 1, 2), camera.K, dist,
-                                  criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12))
-        xy[m] = und.reshape(-1, 2)
+        xy[m] = undistort_pixels(camera, uv[m])
+        bad = ~np.all(np.isfinite(xy[m]), axis=1)
+        if np.any(bad):
+            i = int(np.flatnonzero(m)[np.argmax(bad)])
+            raise InputError("uv", f"pixels whose ray is less than 90 deg from the optical axis of camera {int(c)}",
+                             f"{uv[i].tolist()} at index {i} (beyond the field a normalized coordinate can express)")
         if camera.row_time > 0:
             t[m] = frame_t[m] + uv[m, 1] * camera.row_time
     return Observations(t, cam, point_id, xy, frame_t)
