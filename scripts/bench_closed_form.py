@@ -23,7 +23,8 @@ import time
 import numpy as np
 
 from visfm_gtsam import NO_GATES, solve_o2o, solve_p2o
-from visfm_gtsam.backend import numba_available, warm_up
+from visfm_gtsam.backend import numba_available
+from visfm_gtsam.warmup import warm_up
 from visfm_gtsam.sim import SimSequence, make_rig, walking_trajectory
 
 SOLVERS = {

@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from visfm_gtsam import NO_GATES, solve_o2o, solve_p2o
-from visfm_gtsam.backend import warm_up
+from visfm_gtsam.warmup import warm_up
 from visfm_gtsam.closed_form.gyro_bias import estimate_gyro_bias
 from visfm_gtsam.graph import GraphConfig, RefineConfig, build_graph, refine
 from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory

@@ -15,6 +15,8 @@ Exit code 1 if anything but InputError / a valid result was seen.
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
 import argparse
 import collections
 import time
@@ -22,9 +24,12 @@ import traceback
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "fuzzing"))  # the fuzz harnesses
+
 from visfm_gtsam import InputError
-from visfm_gtsam.backend import numba_available, warm_up
-from visfm_gtsam.sim.fuzz import check_result, random_malformed_call, random_solve_case
+from visfm_gtsam.backend import numba_available
+from visfm_gtsam.warmup import warm_up
+from harness_closed_form import check_result, random_malformed_call, random_solve_case
 
 
 def main(argv=None) -> int:

@@ -22,6 +22,7 @@ Exit code 1 if anything but the expected outcomes was seen.
 
 from __future__ import annotations
 
+import sys
 import argparse
 import collections
 import contextlib
@@ -34,12 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "fuzzing"))  # the fuzz harnesses
+
 from visfm_gtsam import InputError
-from visfm_gtsam.backend import numba_available, warm_up
+from visfm_gtsam.backend import numba_available
+from visfm_gtsam.warmup import warm_up
 from visfm_gtsam.cli import main as visfm_main
 from visfm_gtsam.graph import refine
-from visfm_gtsam.sim.fuzz_graph import GraphFuzzBase, check_refine, random_malformed_graph_call, random_refine_case
-from visfm_gtsam.sim.fuzz_io import random_bad_argv, random_malformed_file
+from harness_graph import GraphFuzzBase, check_refine, random_malformed_graph_call, random_refine_case
+from harness_io import random_bad_argv, random_malformed_file
 
 
 def _refine(n, seed0):

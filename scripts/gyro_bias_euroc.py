@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from visfm_gtsam import solve_p2o
-from visfm_gtsam.backend import warm_up
+from visfm_gtsam.warmup import warm_up
 from visfm_gtsam.closed_form.gyro_bias import estimate_gyro_bias
 from visfm_gtsam.io import read_euroc
 from visfm_gtsam.metrics import gravity_error_deg

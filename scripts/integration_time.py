@@ -8,7 +8,7 @@ Same as ``visfm experiment integration_time``; options: --config FILE, --set KEY
     python scripts/integration_time.py [options]
 """
 
-from visfm_gtsam.experiments.cli import script_main
+from visfm_gtsam.cli.experiment import script_main
 
 if __name__ == "__main__":
     raise SystemExit(script_main("integration_time"))

@@ -8,7 +8,7 @@ Same as ``visfm experiment lm_iterations``; options: --config FILE, --set KEY=VA
     python scripts/lm_iterations.py [options]
 """
 
-from visfm_gtsam.experiments.cli import script_main
+from visfm_gtsam.cli.experiment import script_main
 
 if __name__ == "__main__":
     raise SystemExit(script_main("lm_iterations"))

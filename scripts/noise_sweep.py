@@ -8,7 +8,7 @@ Same as ``visfm experiment noise_sweep``; options: --config FILE, --set KEY=VALU
     python scripts/noise_sweep.py [options]
 """
 
-from visfm_gtsam.experiments.cli import script_main
+from visfm_gtsam.cli.experiment import script_main
 
 if __name__ == "__main__":
     raise SystemExit(script_main("noise_sweep"))

@@ -8,7 +8,7 @@ Same as ``visfm experiment noise_sweep_bias``; options: --config FILE, --set KEY
     python scripts/noise_sweep_bias.py [options]
 """
 
-from visfm_gtsam.experiments.cli import script_main
+from visfm_gtsam.cli.experiment import script_main
 
 if __name__ == "__main__":
     raise SystemExit(script_main("noise_sweep_bias"))

@@ -29,9 +29,10 @@ import numpy as np
 from dataclasses import replace
 
 from visfm_gtsam.closed_form import DEFAULT_GATES
-from visfm_gtsam.io import load_recording
+from visfm_gtsam.recording import load_recording
 from visfm_gtsam.lie import angle_between
-from visfm_gtsam.pipeline import init_at, run_vio
+from visfm_gtsam.cli.init import init_at
+from visfm_gtsam.vio.policy import run_vio
 
 SETTINGS = [  # frames, stride, solver, refine, accelerometer bias: "known", "9x9" (estimated in the closed form) or ""
     (10, 2, "p2o", False, ""), (10, 2, "p2o", True, ""),
@@ -56,9 +57,9 @@ def main(argv=None) -> int:
     print(f"reference: visfm vio, initialised by {run.init.policy} at {run.init.t:.2f} s, "
           f"{len(kf['t'])} keyframes")
     grid = np.arange(args.t_min, args.t_max, args.step)
-    picks = sorted({int(np.argmin(np.abs(kf["t"] - t))) for t in grid})
+    picks = sorted({int(np.argmin(np.abs(kf.t - t))) for t in grid})
     print()
-    ba_known = kf["acc_bias"][-1]
+    ba_known = kf.acc_bias[-1]
     print(f"accelerometer bias at the end of the vio run: {np.round(ba_known, 3).tolist()} m/s^2")
     print()
     print("| frames | stride | window s | solver | LM | acc bias | windows | ok % | median dv m/s | p90 dv m/s | "
@@ -67,7 +68,7 @@ def main(argv=None) -> int:
     for frames, stride, solver, do_refine, known in SETTINGS:
         dv, dg, n_ok, n = [], [], 0, 0
         for k in picks:
-            t0 = float(kf["t"][k])
+            t0 = float(kf.t[k])
             i0 = rec.frame_index_at(t0)
             if i0 + (frames - 1) * stride >= len(rec.frames):
                 continue
@@ -77,8 +78,8 @@ def main(argv=None) -> int:
             if rep["status"] != "ok":
                 continue
             n_ok += 1
-            R = kf["R_wb"][k]
-            dv.append(float(np.linalg.norm(np.array(rep["v0_imu"]) - R.T @ kf["v_w"][k])))
+            R = kf.R_wb[k]
+            dv.append(float(np.linalg.norm(np.array(rep["v0_imu"]) - R.T @ kf.v_w[k])))
             dg.append(float(np.degrees(angle_between(np.array(rep["g0_imu"]), R.T @ np.array([0.0, 0.0, -1.0])))))
         span = (frames - 1) * stride / 20.0
         head = (f"| {frames} | {stride} | {span:.2f} | {solver} | {'yes' if do_refine else 'no'} | "
@@ -97,7 +98,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|---|---|")
     groups = {"accepted": ([], []), "refused low_acceleration, gate off": ([], [])}
     for k in picks:
-        t0 = float(kf["t"][k])
+        t0 = float(kf.t[k])
         if rec.frame_index_at(t0) + 14 * 3 >= len(rec.frames):
             continue
         rep = init_at(None, t0, recording=rec)
@@ -110,8 +111,8 @@ def main(argv=None) -> int:
                 continue
         else:
             continue
-        R = kf["R_wb"][k]
-        groups[key][0].append(float(np.linalg.norm(np.array(rep["v0_imu"]) - R.T @ kf["v_w"][k])))
+        R = kf.R_wb[k]
+        groups[key][0].append(float(np.linalg.norm(np.array(rep["v0_imu"]) - R.T @ kf.v_w[k])))
         groups[key][1].append(float(np.degrees(angle_between(np.array(rep["g0_imu"]), R.T @ np.array([0, 0, -1.0])))))
     for key, (dv, dg) in groups.items():
         if dv:

@@ -26,13 +26,18 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "fuzzing"))  # the fuzz harnesses
+
 from visfm_gtsam import (NO_GATES, Camera, ImuData, InputError, Observations, OutlierConfig, QualityGates, Rig,
                          Window, solve_o2o, solve_p2o)
-from visfm_gtsam.backend import numba_available, warm_up
+from visfm_gtsam.backend import numba_available
+from visfm_gtsam.warmup import warm_up
 from visfm_gtsam.metrics import gravity_error_deg, velocity_error
 from visfm_gtsam.sim import ImuNoise, SimSequence, corrupt_tracks, make_rig, walking_trajectory
 from visfm_gtsam.sim.degenerate import degenerate_scene
@@ -155,10 +160,10 @@ def _graph_rows(seed: int):
 
     from visfm_gtsam.cli import main as visfm_main
     from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
-    from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
+    from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
     from visfm_gtsam.io import read_eqvio, read_euroc, read_tum
-    from visfm_gtsam.pipeline import VioConfig, run_vio
-    from visfm_gtsam.sim.fuzz_io import write_valid_files
+    from visfm_gtsam.vio.policy import VioConfig, run_vio
+    from harness_io import write_valid_files
     from visfm_gtsam.sim.stream import simulate_stream
 
     rng = np.random.default_rng

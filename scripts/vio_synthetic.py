@@ -19,9 +19,9 @@ import argparse
 
 import numpy as np
 
-from visfm_gtsam.graph.smoother import SmootherConfig
+from visfm_gtsam.vio.smoother import SmootherConfig
 from visfm_gtsam.metrics import ate_rmse, drift_errors
-from visfm_gtsam.pipeline import InitPolicyConfig, VioConfig, run_vio
+from visfm_gtsam.vio.policy import InitPolicyConfig, VioConfig, run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.stream import simulate_stream
 
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
         R_true, p_true = s.pose(t)
         e = drift_errors([x.p_w for x in est], [x.v_w for x in est], est[0].R_wb, p_true, s.velocity(t), R_true[0])
         print(f"| {name} | {e['distance']:.1f} | {e['drift']:.3f} | {100 * e['drift_fraction']:.2f} | "
-              f"{e['velocity_rms']:.4f} | {e['ate']:.3f} | {ate_rmse(run.smoothed['p_w'], p_true):.3f} | "
+              f"{e['velocity_rms']:.4f} | {e['ate']:.3f} | {ate_rmse(run.smoothed.p_w, p_true):.3f} | "
               f"{run.init.t:.2f} | {run.real_time_factor:.1f} |")
     return 0
 

@@ -1,9 +1,16 @@
 """Shared fixtures: seeded synthetic scenes in the paper's set-up."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory
+
+#: The repository root, the test data folder and the EuRoC V1_02 sample (real IMU + ground truth).
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"
+EUROC_V102 = DATA / "euroc_v102_imu_gt_40s"
 
 
 def make_sequence(seed=1, stereo=True, imu_rate=800.0, duration=4.0, row_time=0.0, dist=None,

@@ -33,7 +33,7 @@ def test_readme_python_example_runs():
     from visfm_gtsam import estimate_gyro_bias, solve_o2o, solve_p2o
     from visfm_gtsam.graph import RefineConfig, export_for_smoother, refine
     from visfm_gtsam.graph.build import preintegrate
-    from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
+    from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
     from visfm_gtsam.sim.stream import simulate_stream
 
     s = simulate_stream(np.random.default_rng(3), duration=4.0, sigma_px=0.5)
@@ -56,7 +56,7 @@ def test_readme_python_example_runs():
         if f.t > h.time:
             last = sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
     assert last is not None and np.all(np.isfinite(last.p_w))
-    assert sm.covariance()["pose"].shape == (6, 6) and sm.keyframe_states()["t"].size > 3
+    assert sm.covariance()["pose"].shape == (6, 6) and len(sm.keyframe_states()) > 3
 
 
 def test_raise_for_status_turns_a_status_into_an_exception():

@@ -4,6 +4,12 @@ The p2o solver of Evangelidis & Micusik ("Revisiting visual-inertial
 structure-from-motion for odometry and SLAM initialization") and the o2o
 baseline of Martinelli / Kaiser et al., a GTSAM graph seeded from them,
 Levenberg-Marquardt refinement and an iSAM2 hand-off.
+
+Stages (subpackages), in pipeline order: ``frontend`` (images -> tracks),
+``closed_form`` (p2o / o2o, numpy only), ``graph`` (GTSAM window graph, LM,
+hand-off), ``vio`` (stream policy and iSAM2 smoother), ``cli``; beside them
+``io`` (readers / writers), ``sim`` (simulator) and ``experiments``.  See
+docs/design.md.
 """
 
 import logging as _logging
@@ -12,6 +18,7 @@ from .closed_form import DEFAULT_GATES, NO_GATES, OutlierConfig, QualityGates, s
 from .closed_form.gyro_bias import GyroBiasEstimate, estimate_gyro_bias
 from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
 from .kinematics import ImuKinematics, KinematicTerms
+from .states import StateTrajectory
 from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, Frame, ImuData, Observations, Rig, Status, Window,
                     frames_from_observations, observations_from_frames, observations_from_pixels)
 
@@ -25,9 +32,10 @@ _LAZY = {
     "refine": "graph.refine", "RefineConfig": "graph.refine", "RefineResult": "graph.refine",
     "IterationRecord": "graph.refine", "GraphConfig": "graph.build", "ImuNoiseModel": "graph.build",
     "build_graph": "graph.build", "export_for_smoother": "graph.export", "HandOff": "graph.export",
-    "VioSmoother": "graph.smoother", "SmootherConfig": "graph.smoother", "FrameEstimate": "graph.smoother",
-    "run_vio": "pipeline", "VioConfig": "pipeline", "VioPipeline": "pipeline", "initialise_window": "pipeline",
-    "load_recording": "io",
+    "VioSmoother": "vio.smoother", "SmootherConfig": "vio.smoother", "FrameEstimate": "vio.smoother",
+    "run_vio": "vio.policy", "VioConfig": "vio.policy", "VioPipeline": "vio.policy",
+    "InitPolicyConfig": "vio.policy", "initialise_window": "vio.initialise", "InitOutcome": "vio.initialise",
+    "load_recording": "recording", "Recording": "recording",
 }
 
 
@@ -48,5 +56,5 @@ __all__ = [
     "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
     "QualityGates", "DEFAULT_GATES", "NO_GATES", "OutlierConfig", "ImuKinematics", "KinematicTerms",
     "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",
-    "estimate_gyro_bias", "GyroBiasEstimate", *_LAZY,
+    "estimate_gyro_bias", "GyroBiasEstimate", "StateTrajectory", *_LAZY,
 ]

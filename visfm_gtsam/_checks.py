@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["float_array", "int_array", "describe", "finite_scalar"]
+__all__ = ["float_array", "int_array", "describe", "finite_scalar", "check_int", "check_bool"]
 
 
 def describe(value) -> str:
@@ -104,3 +104,40 @@ def finite_scalar(name: str, value, *, positive: bool = False, nonneg: bool = Fa
     if nonneg and v < 0:
         raise InputError(name, "a non-negative number", repr(v))
     return v
+
+
+def check_int(name: str, value, *, minimum: int | None = None, maximum: int | None = None,
+              allow_none: bool = False, expected: str | None = None, show=repr) -> int | None:
+    """Validate an integer (bool is not one) within [minimum, maximum]; returns ``int``.
+
+    expected: the wording of the expectation (default from the bounds); show: how the
+    received value is described (``repr`` or :func:`describe`).
+    """
+    if value is None and allow_none:
+        return None
+    ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, np.integer))
+    if ok and minimum is not None and value < minimum:
+        ok = False
+    if ok and maximum is not None and value > maximum:
+        ok = False
+    if not ok:
+        if expected is None:
+            if minimum == 1 and maximum is None:
+                expected = "a positive integer"
+            elif minimum == 0 and maximum is None:
+                expected = "a non-negative integer"
+            else:
+                lo = "" if minimum is None else f" >= {minimum}"
+                hi = "" if maximum is None else f" <= {maximum}"
+                expected = f"an integer{lo}{' and' if lo and hi else ''}{hi}"
+            if allow_none:
+                expected = f"None or {expected}"
+        raise InputError(name, expected, show(value))
+    return int(value)
+
+
+def check_bool(name: str, value) -> bool:
+    """A flag must be a bool (``"no"`` or ``1`` are caller mistakes, not truthy values)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InputError(name, "True or False", describe(value))
+    return bool(value)

@@ -24,7 +24,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["build_grid", "integrate", "eval_terms", "eval_velocity", "point_index", "p2o_accumulate", "p2o_backsubstitute",
-           "rotation_stats", "warm_up"]
+           "rotation_stats"]
 
 
 @njit(cache=True, fastmath=False)
@@ -198,31 +198,6 @@ def eval_velocity(ts, tg, w, f, R, y, Vy, Sy, VR, SR):
         k, d = _partial_step(ts[i], tg, w, f, R, Rt, E, fo)
         for r in range(3):
             yt = Rt[r, 0] * fo[0] + Rt[r, 1] * fo[1] + Rt[r, 2] * fo[2]
-            Vo[i, r] = Vy[k, r] + 0.5 * d * (y[k, r] + yt)
-            for c in range(3):
-                VRo[i, r, c] = VR[k, r, c] + 0.5 * d * (R[k, r, c] + Rt[r, c])
-    return Vo, VRo
-    for i in range(m):
-        t = ts[i]
-        k = np.searchsorted(tg, t, side="right") - 1
-        if k < 0:
-            k = 0
-        if k > n - 2:
-            k = n - 2
-        d = t - tg[k]
-        if d < 0.0:
-            d = 0.0
-        a = d / (tg[k + 1] - tg[k])
-        wx = w[k, 0] + a * (w[k + 1, 0] - w[k, 0])
-        wy = w[k, 1] + a * (w[k + 1, 1] - w[k, 1])
-        wz = w[k, 2] + a * (w[k + 1, 2] - w[k, 2])
-        _rodrigues(0.5 * (w[k, 0] + wx) * d, 0.5 * (w[k, 1] + wy) * d, 0.5 * (w[k, 2] + wz) * d, E)
-        _matmul3(R[k], E, Rt)
-        fx = f[k, 0] + a * (f[k + 1, 0] - f[k, 0])
-        fy = f[k, 1] + a * (f[k + 1, 1] - f[k, 1])
-        fz = f[k, 2] + a * (f[k + 1, 2] - f[k, 2])
-        for r in range(3):
-            yt = Rt[r, 0] * fx + Rt[r, 1] * fy + Rt[r, 2] * fz
             Vo[i, r] = Vy[k, r] + 0.5 * d * (y[k, r] + yt)
             for c in range(3):
                 VRo[i, r, c] = VR[k, r, c] + 0.5 * d * (R[k, r, c] + Rt[r, c])
@@ -590,22 +565,3 @@ def rotation_stats(R):
             for j in range(3):
                 cov[i, j] += (phi[k, i] - mean[i]) * (phi[k, j] - mean[j]) / n
     return mx, cov
-
-
-def warm_up() -> None:
-    """Compile/load every kernel for the argument types the library passes (read-only arrays of the
-    data model, the solvers' own temporaries): a tiny mono and stereo window through the public calls."""
-    from .closed_form import NO_GATES, solve_p2o
-    from .kinematics import ImuKinematics
-    from .sim import SimSequence, make_rig, walking_trajectory
-
-    for stereo in (False, True):
-        seq = SimSequence(walking_trajectory(np.random.default_rng(0)), make_rig(stereo=stereo), duration=1.2,
-                          imu_rate=200.0)
-        w = seq.window(1, 5, 2, rng=np.random.default_rng(1), n_points=16).window
-        for acc_bias in (False, True):
-            solve_p2o(w, acc_bias=acc_bias, gates=NO_GATES, backend="numba")
-        kin = ImuKinematics(w.imu, w.t0, w.t_end, backend="numba")
-        for times in (w.obs.t, np.array(w.obs.t)):  # read-only (data model) and writable query times
-            kin.at(times)
-            kin.velocity_terms(times)

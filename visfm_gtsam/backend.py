@@ -16,7 +16,8 @@ environment variable, then automatic:
   to ``"numba"``, loading the kernels from the cache;
 * numba not importable: ``"numpy"``.
 
-:func:`warm_up` compiles (or loads) the kernels in this process, now.
+:func:`visfm_gtsam.warmup.warm_up` compiles (or loads) the kernels in this process, now
+(it runs the solvers, a layer above this module, so it lives there).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["resolve", "numba_available", "warm_up", "kernels_cached", "BACKENDS"]
+__all__ = ["resolve", "numba_available", "kernels_cached", "mark_warm", "BACKENDS"]
 
 BACKENDS = ("numpy", "numba")
 _KERNELS = ("build_grid", "integrate", "eval_terms", "eval_velocity", "point_index", "p2o_accumulate",
@@ -80,7 +81,7 @@ def _auto_backend() -> str:
     # (numba keys its cache by the module's path) and not e.g. a source tree in the current directory
     root = Path(__file__).resolve().parent.parent
     try:
-        _warm_proc = subprocess.Popen([sys.executable, "-c", "from visfm_gtsam.backend import warm_up; warm_up()"],
+        _warm_proc = subprocess.Popen([sys.executable, "-c", "from visfm_gtsam.warmup import warm_up; warm_up()"],
                                       cwd=root, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL)
     except OSError:  # pragma: no cover - no subprocesses here: compile in-process on first use
@@ -106,11 +107,9 @@ def resolve(backend: str | None) -> str:
     return backend
 
 
-def warm_up() -> None:
-    """Load (or compile) the numba kernels in this process now rather than on the first solve."""
+def mark_warm() -> None:
+    """Record that the kernels are compiled in this process (called by ``warmup.warm_up``):
+    automatic resolution then answers "numba" unless a background build is still running."""
     global _auto
-    if numba_available():
-        from . import _kernels
-        _kernels.warm_up()
-        if _warm_proc is None:
-            _auto = "numba"
+    if numba_available() and _warm_proc is None:
+        _auto = "numba"

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._checks import describe, finite_scalar, float_array, int_array
+from ._checks import check_int, describe, finite_scalar, float_array, int_array
 from .errors import InputError
 
 __all__ = [
@@ -152,9 +152,8 @@ class Camera:
         for name in ("width", "height"):
             v = getattr(self, name)
             if v is not None:
-                if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v <= 0:
-                    raise InputError(f"camera.{name}", "a positive integer (pixels)", describe(v))
-                _set(self, name, int(v))
+                _set(self, name, check_int(f"camera.{name}", v, minimum=1, expected="a positive integer (pixels)",
+                                           show=describe))
         _set(self, "row_time", finite_scalar("camera.row_time", self.row_time, nonneg=True))
 
     @property

@@ -317,3 +317,55 @@ def assemble(*, solver: str, window: Window, kin, z: np.ndarray, z_free: np.ndar
         ok=status is Status.OK, status=status, reason=reason, solver=solver, t0=float(window.t0),
         gyro_bias=bg, acc_bias_estimated=bool(acc_bias),
         inliers=np.ones(n_obs, dtype=bool) if inliers is None else inliers, diagnostics=diag)
+
+
+# ------------------------------------------------------- shared by the solvers
+
+
+def inv_sym3(M: np.ndarray) -> np.ndarray:
+    """Inverse of a stack of symmetric 3x3 matrices (n, 3, 3) by the adjugate.
+
+    Blocks with a relative determinant below 1e-14 (a point whose rays are all
+    parallel) get the pseudo-inverse instead, so a no-parallax point adds its
+    perpendicular constraints and nothing along the ray.
+    """
+    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
+    d, e, f = M[:, 1, 1], M[:, 1, 2], M[:, 2, 2]
+    A = d * f - e * e
+    B = c * e - b * f
+    C = b * e - c * d
+    D = a * f - c * c
+    E = b * c - a * e
+    F = a * d - b * b
+    det = a * A + b * B + c * C
+    tr = (a + d + f) / 3.0
+    bad = ~(det > 1e-14 * tr * tr * tr)
+    inv_det = 1.0 / np.where(bad, 1.0, det)
+    out = np.empty_like(M)
+    out[:, 0, 0] = A * inv_det
+    out[:, 0, 1] = out[:, 1, 0] = B * inv_det
+    out[:, 0, 2] = out[:, 2, 0] = C * inv_det
+    out[:, 1, 1] = D * inv_det
+    out[:, 1, 2] = out[:, 2, 1] = E * inv_det
+    out[:, 2, 2] = F * inv_det
+    if np.any(bad):
+        out[bad] = np.linalg.pinv(M[bad], rcond=1e-10, hermitian=True)
+    return out
+
+
+def bias_basis(prep: Prepared) -> np.ndarray:
+    """(U, 3, 3) ``B(t) - dt^2/2 I``: the bias column in the (v0, g0 - b_a, b_a) parameters."""
+    Bt = prep.B_u.copy()
+    h = 0.5 * prep.dt_u * prep.dt_u
+    for i in range(3):
+        Bt[:, i, i] -= h
+    return Bt
+
+
+def camera_positions(prep: Prepared, z: np.ndarray) -> np.ndarray:
+    """p_C (N, 3) in RCS: V z - c, evaluated per (time, camera) pair; z = (v0, g0, [b_a])."""
+    tp = prep.dt_u[prep.combo_u]
+    pc = tp[:, None] * z[0:3] + (0.5 * tp * tp)[:, None] * z[3:6] - prep.c_pair
+    if z.shape[0] == 9:
+        pc -= prep.B_u[prep.combo_u] @ z[6:9]
+    return pc[prep.cinv]

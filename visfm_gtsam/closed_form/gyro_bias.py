@@ -23,11 +23,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import finite_scalar, float_array
-from ..errors import InputError
+from .._checks import check_int, finite_scalar, float_array
 from ..types import ClosedFormResult, Window
 from .gates import QualityGates
-from .p2o import _solve
+from .p2o import solve_p2o_residuals
 
 __all__ = ["GyroBiasEstimate", "estimate_gyro_bias"]
 
@@ -61,8 +60,7 @@ def estimate_gyro_bias(window: Window, *, acc_bias: bool = False, gravity: float
     """
     t_start = time.perf_counter()
     b = np.zeros(3) if init is None else float_array("init", init, (3,)).copy()
-    if isinstance(max_iterations, bool) or not isinstance(max_iterations, int) or max_iterations < 1:
-        raise InputError("max_iterations", "a positive integer", repr(max_iterations))
+    check_int("max_iterations", max_iterations, minimum=1)
     tol = finite_scalar("tol", tol, positive=True)
     step = finite_scalar("step", step, positive=True)
     n_solves = 0
@@ -70,7 +68,8 @@ def estimate_gyro_bias(window: Window, *, acc_bias: bool = False, gravity: float
     def evaluate(bg):
         nonlocal n_solves
         n_solves += 1
-        res, r = _solve(window, acc_bias, gravity, bg, None, gates, backend)
+        res, r = solve_p2o_residuals(window, acc_bias=acc_bias, gravity=gravity, gyro_bias=bg, gates=gates,
+                                     backend=backend)
         return res, r.reshape(-1)
 
     res, r = evaluate(b)

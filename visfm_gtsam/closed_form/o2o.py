@@ -27,11 +27,12 @@ import scipy.sparse.linalg as spla
 
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
-from .common import (Prepared, assemble, check_common_args, gravity_hint, make_kinematics, parallax_deg, prepare,
+from .common import (Prepared, assemble, bias_basis, camera_positions, check_common_args, gravity_hint, make_kinematics, parallax_deg, prepare,
                      rotation_diagnostics, segment_sum)
 from .gates import QualityGates
 from .gravity import QuadraticSolution, solve_reduced
-from .p2o import bias_basis, camera_positions
+from .outliers import solve_with_outliers
+from .solvers import SolverSpec, register_solver
 
 __all__ = ["solve_o2o", "o2o_system"]
 
@@ -77,9 +78,15 @@ def solve_o2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
     pairwise system is always built with numpy and solved with scipy.sparse.
     """
     if outliers is not None:
-        from .outliers import solve_with_outliers
-        return solve_with_outliers(solve_o2o, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
+        return solve_with_outliers(O2O, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
                                    kinematics=kinematics, gates=gates, config=outliers, backend=backend)
+    return _solve_plain(window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias, kinematics=kinematics,
+                        gates=gates, backend=backend)
+
+
+def _solve_plain(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
+                 kinematics=None, gates: QualityGates | None = None, backend: str | None = None) -> ClosedFormResult:
+    """solve_o2o without the outlier stage."""
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
     kin = make_kinematics(window, kinematics, bg, resolve(backend) if kinematics is None else "numpy")
@@ -135,3 +142,7 @@ def solve_o2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
                     acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
                     timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=solved and sol.ok,
                     parallax=parallax_deg(prep), rotation=rotation_diagnostics(kin, prep.R_u))
+
+
+#: o2o in the solver registry (see :mod:`.solvers`).
+O2O = register_solver(SolverSpec("o2o", _solve_plain))

@@ -72,9 +72,9 @@ from .._checks import describe, finite_scalar
 from ..backend import resolve
 from ..errors import InputError
 from ..types import ClosedFormResult, Status, Window
-from .common import Prepared, check_common_args, make_kinematics, prepare
+from .common import Prepared, camera_positions, check_common_args, inv_sym3, make_kinematics, prepare
 from .gates import NO_GATES, QualityGates
-from .p2o import camera_positions, inv_sym3
+from .solvers import SolverSpec
 
 __all__ = ["OutlierConfig", "solve_with_outliers", "angular_errors"]
 
@@ -198,7 +198,7 @@ class _Scorer:
     @classmethod
     def build(cls, window: Window, kin, focal_px: float) -> "_Scorer":
         rig = window.rig
-        f_cam = np.array([0.5 * (c.K[0, 0] + c.K[1, 1]) if c.K is not None else focal_px for c in rig.cameras])
+        f_cam = np.array([c.focal_or(focal_px) for c in rig.cameras])
         return cls(window, prepare(window, kin), f_cam[window.obs.cam])
 
     def camera_positions(self, v0, g0, b_a) -> np.ndarray:
@@ -391,7 +391,7 @@ def _ransac(solver, window: Window, sc: _Scorer, kin, cfg: OutlierConfig, acc_bi
         pick = np.zeros(n_tracks, dtype=bool)
         pick[rng.choice(n_tracks, size=k, replace=False)] = True
         sub = window.with_obs(obs.subset(pick[sc.pinv]))
-        hyp = solver(sub, acc_bias=acc_bias, gravity=gamma, kinematics=kin, gates=NO_GATES)
+        hyp = solver.solve(sub, acc_bias=acc_bias, gravity=gamma, kinematics=kin, gates=NO_GATES)
         if not _finite(hyp):
             continue
         _, inl, _ = sc.classify(_z(hyp), all_obs, cfg, thr=cfg.ransac_threshold_px)
@@ -408,9 +408,15 @@ def _ransac(solver, window: Window, sc: _Scorer, kin, cfg: OutlierConfig, acc_bi
     return best, trial
 
 
-def solve_with_outliers(solver, window: Window, *, acc_bias: bool, gravity, gyro_bias, kinematics,
+def solve_with_outliers(solver: SolverSpec, window: Window, *, acc_bias: bool, gravity, gyro_bias, kinematics,
                         gates: QualityGates | None, config: "OutlierConfig", backend) -> ClosedFormResult:
-    """Run ``solver`` (solve_p2o or solve_o2o) inside the outlier stage; see the module docstring."""
+    """Run ``solver`` (a registered :class:`SolverSpec`: p2o or o2o) inside the outlier stage.
+
+    See the module docstring.  When the solver also returns its point-to-ray residuals
+    (``solver.solve_with_residuals``, p2o) and RANSAC is off, the first scoring uses them.
+    """
+    if not isinstance(solver, SolverSpec):
+        raise InputError("solver", "a SolverSpec (closed_form.solvers)", describe(solver))
     t_start = time.perf_counter()
     if not isinstance(config, OutlierConfig):
         raise InputError("outliers", "an OutlierConfig or None", describe(config))
@@ -420,15 +426,13 @@ def solve_with_outliers(solver, window: Window, *, acc_bias: bool, gravity, gyro
     obs = window.obs
     n = len(obs)
     first = None
-    if solver.__name__ == "solve_p2o" and config.ransac_trials == 0:
-        # fast path: p2o's own point-to-ray residuals r and depths give the angular errors of step 3
+    if solver.solve_with_residuals is not None and config.ransac_trials == 0:
+        # fast path: the solver's own point-to-ray residuals r and depths give the angular errors of step 3
         # (atan2(|r|, depth) against the solver's points and cameras); a clean window stops here
-        from .p2o import _solve
-
-        first, r = _solve(window, acc_bias, gravity, bg, kinematics, gates, backend)
+        first, r = solver.solve_with_residuals(window, acc_bias=acc_bias, gravity=gravity, gyro_bias=bg,
+                                               kinematics=kinematics, gates=gates, backend=backend)
         if _finite(first):
-            f_cam = np.array([0.5 * (c.K[0, 0] + c.K[1, 1]) if c.K is not None else config.focal_px
-                              for c in window.rig.cameras])
+            f_cam = np.array([c.focal_or(config.focal_px) for c in window.rig.cameras])
             err = np.arctan2(np.sqrt(np.einsum("ni,ni->n", r, r)), first.depths) * f_cam[obs.cam]
             thr = max(config.n_sigma * float(np.median(err)) / _RAYLEIGH_MEDIAN, config.floor_px)
             if np.all(err <= thr):
@@ -440,7 +444,7 @@ def solve_with_outliers(solver, window: Window, *, acc_bias: bool, gravity, gyro
               backend=backend)
 
     def solve_on(mask):
-        return solver(window if mask.all() else window.with_obs(obs.subset(mask)), **kw)
+        return solver.solve(window if mask.all() else window.with_obs(obs.subset(mask)), **kw)
 
     inl = np.ones(n, dtype=bool)
     if config.ransac_trials > 0:

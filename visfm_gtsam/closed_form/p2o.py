@@ -32,43 +32,14 @@ import numpy as np
 
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
-from .common import (Prepared, assemble, check_common_args, gravity_hint, make_kinematics, parallax_deg, prepare,
-                     rotation_diagnostics, segment_sum)
+from .common import (Prepared, assemble, bias_basis, camera_positions, check_common_args, gravity_hint, inv_sym3,
+                     make_kinematics, parallax_deg, prepare, rotation_diagnostics, segment_sum)
 from .gates import QualityGates
 from .gravity import solve_reduced
+from .outliers import solve_with_outliers
+from .solvers import SolverSpec, register_solver
 
-__all__ = ["solve_p2o", "p2o_system", "inv_sym3"]
-
-
-def inv_sym3(M: np.ndarray) -> np.ndarray:
-    """Inverse of a stack of symmetric 3x3 matrices (n, 3, 3) by the adjugate.
-
-    Blocks with a relative determinant below 1e-14 (a point whose rays are all
-    parallel) get the pseudo-inverse instead, so a no-parallax point adds its
-    perpendicular constraints and nothing along the ray.
-    """
-    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
-    d, e, f = M[:, 1, 1], M[:, 1, 2], M[:, 2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * B + c * C
-    tr = (a + d + f) / 3.0
-    bad = ~(det > 1e-14 * tr * tr * tr)
-    inv_det = 1.0 / np.where(bad, 1.0, det)
-    out = np.empty_like(M)
-    out[:, 0, 0] = A * inv_det
-    out[:, 0, 1] = out[:, 1, 0] = B * inv_det
-    out[:, 0, 2] = out[:, 2, 0] = C * inv_det
-    out[:, 1, 1] = D * inv_det
-    out[:, 1, 2] = out[:, 2, 1] = E * inv_det
-    out[:, 2, 2] = F * inv_det
-    if np.any(bad):
-        out[bad] = np.linalg.pinv(M[bad], rcond=1e-10, hermitian=True)
-    return out
+__all__ = ["solve_p2o", "solve_p2o_residuals", "p2o_system", "P2O"]
 
 
 def p2o_system(prep: Prepared, nz: int):
@@ -158,24 +129,6 @@ def p2o_system(prep: Prepared, nz: int):
     return A, b, K, k
 
 
-def bias_basis(prep: Prepared) -> np.ndarray:
-    """(U, 3, 3) ``B(t) - dt^2/2 I``: the bias column in the (v0, g0 - b_a, b_a) parameters."""
-    Bt = prep.B_u.copy()
-    h = 0.5 * prep.dt_u * prep.dt_u
-    for i in range(3):
-        Bt[:, i, i] -= h
-    return Bt
-
-
-def camera_positions(prep: Prepared, z: np.ndarray) -> np.ndarray:
-    """p_C (N, 3) in RCS: V z - c, evaluated per (time, camera) pair; z = (v0, g0, [b_a])."""
-    tp = prep.dt_u[prep.combo_u]
-    pc = tp[:, None] * z[0:3] + (0.5 * tp * tp)[:, None] * z[3:6] - prep.c_pair
-    if z.shape[0] == 9:
-        pc -= prep.B_u[prep.combo_u] @ z[6:9]
-    return pc[prep.cinv]
-
-
 def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
               kinematics=None, gates: QualityGates | None = None, outliers=None,
               backend: str | None = None) -> ClosedFormResult:
@@ -196,14 +149,20 @@ def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
     degenerate geometry) set ``ok=False`` with a status and reason.
     """
     if outliers is not None:
-        from .outliers import solve_with_outliers
-        return solve_with_outliers(solve_p2o, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
+        return solve_with_outliers(P2O, window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
                                    kinematics=kinematics, gates=gates, config=outliers, backend=backend)
-    return _solve(window, acc_bias, gravity, gyro_bias, kinematics, gates, backend)[0]
+    return solve_p2o_residuals(window, acc_bias=acc_bias, gravity=gravity, gyro_bias=gyro_bias,
+                               kinematics=kinematics, gates=gates, backend=backend)[0]
 
 
-def _solve(window, acc_bias, gravity, gyro_bias, kinematics, gates, backend):
-    """solve_p2o without the outlier stage; also returns the point-to-ray residuals (N, 3), m."""
+def solve_p2o_residuals(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
+                        kinematics=None, gates: QualityGates | None = None,
+                        backend: str | None = None) -> tuple[ClosedFormResult, np.ndarray]:
+    """:func:`solve_p2o` without the outlier stage, also returning the point-to-ray residuals.
+
+    Returns (result, r) with r (N, 3) m: ``P_ji (p_C(t_ji) - m_j)`` per observation in
+    input order (what the outlier stage scores and the gyroscope-bias estimate minimises).
+    """
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
     backend = resolve(backend)
@@ -246,3 +205,12 @@ def _solve(window, acc_bias, gravity, gyro_bias, kinematics, gates, backend):
                    timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=sol.ok,
                    parallax=parallax, rotation=rotation)
     return res, r
+
+
+def _solve_plain(window: Window, **kw) -> ClosedFormResult:
+    return solve_p2o_residuals(window, **kw)[0]
+
+
+#: p2o in the solver registry: the outlier stage and the gyroscope-bias estimate reach the
+#: solver (and its point-to-ray residuals) through this, not by name.
+P2O = register_solver(SolverSpec("p2o", _solve_plain, solve_p2o_residuals))

@@ -254,7 +254,7 @@ def _ensure_warm():
     """Load the compiled kernels once per worker process, before anything is timed."""
     global _warm
     if not _warm:
-        from ..backend import warm_up
+        from ..warmup import warm_up
         warm_up()
         _warm = True
 

@@ -1,4 +1,7 @@
-"""GTSAM side: factor graph seeded from the closed form, LM refinement, hand-off (the only gtsam importer)."""
+"""GTSAM window graph: factors seeded from the closed form, LM refinement, hand-off.
+
+With :mod:`visfm_gtsam.vio` (the smoother built on it), the only gtsam importer.
+"""
 
 from .build import GraphConfig, ImuNoiseModel, WindowGraph, build_graph, gravity_aligned_rotation
 from .export import HandOff, export_for_smoother

@@ -49,7 +49,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from .._checks import describe, finite_scalar, float_array, int_array
+from .._checks import check_bool, check_int, describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..lie import so3_exp
@@ -111,9 +111,7 @@ class GraphConfig:
                      "gauge_yaw_sigma", "tilt_sigma", "default_focal"):
             finite_scalar(f"graph.{name}", getattr(self, name), positive=True)
         finite_scalar("graph.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
-        if isinstance(self.min_track_length, bool) or not isinstance(self.min_track_length, int) \
-                or self.min_track_length < 2:
-            raise InputError("graph.min_track_length", "an integer >= 2", repr(self.min_track_length))
+        check_int("graph.min_track_length", self.min_track_length, minimum=2)
         if not isinstance(self.imu, ImuNoiseModel):
             raise InputError("graph.imu", "an ImuNoiseModel", type(self.imu).__name__)
         for name in ("estimate_gyro_bias", "estimate_acc_bias"):
@@ -134,13 +132,6 @@ def check_landmark_ids(name: str, point_id: np.ndarray) -> None:
     if point_id.size and (point_id.min() < 0 or point_id.max() > MAX_LANDMARK_ID):
         bad = point_id[(point_id < 0) | (point_id > MAX_LANDMARK_ID)][0]
         raise InputError(name, "point ids in [0, 2^56) (the landmark keys are L(point_id))", f"{int(bad)}")
-
-
-def check_bool(name: str, value) -> bool:
-    """A flag must be a bool (``"no"`` or ``1`` are caller mistakes, not truthy values)."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise InputError(name, "True or False", describe(value))
-    return bool(value)
 
 
 @dataclass(eq=False)

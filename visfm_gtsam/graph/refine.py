@@ -23,14 +23,17 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from .._checks import describe, finite_scalar, float_array, int_array
+from .._checks import check_bool, check_int, describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..metrics import gravity_error_deg, point_errors, velocity_error
 from ..types import ClosedFormResult, Status, Window
-from .build import GraphConfig, WindowGraph, build_graph, check_bool
+from .build import GraphConfig, WindowGraph, build_graph
 
 #: what gtsam's Python bindings raise (std::runtime_error and gtsam's own exceptions, std::out_of_range,
 #: std::invalid_argument); caught around every optimiser / marginals call and turned into a status
+#: What gtsam's Python bindings raise for a failed solve: std::runtime_error ("Indeterminant linear
+#: system"), std::out_of_range and std::invalid_argument map to these.  Catch them only around
+#: gtsam calls.
 GTSAM_ERRORS = (RuntimeError, IndexError, ValueError)
 
 __all__ = ["RefineConfig", "IterationRecord", "RefineResult", "refine", "read_state", "GTSAM_ERRORS",
@@ -58,9 +61,7 @@ class RefineConfig:
     def __post_init__(self):
         if not isinstance(self.graph, GraphConfig):
             raise InputError("refine.graph", "a GraphConfig", type(self.graph).__name__)
-        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, int) \
-                or self.max_iterations < 0:
-            raise InputError("refine.max_iterations", "a non-negative integer", repr(self.max_iterations))
+        check_int("refine.max_iterations", self.max_iterations, minimum=0)
         for name in ("relative_tol", "absolute_tol", "lambda_initial"):
             finite_scalar(f"refine.{name}", getattr(self, name), positive=True)
         finite_scalar("refine.state_tol", self.state_tol, positive=True, allow_none=True)
@@ -285,28 +286,38 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
             graph=wg.graph, values=wg.values, window_graph=wg, seed=seed, t0=float(window.t0), cov_pose0=nan6,
             cov_velocity0=nan3, cov_bias0=nan6, cov_pose_last=nan6, cov_velocity_last=nan3, cov_bias_last=nan6,
             elapsed=time.perf_counter() - t_start)
+    # only gtsam calls sit inside the try blocks: a bug in the package's own bookkeeping (reading the
+    # state, the trace) raises as itself instead of being reported as a numerical failure
+    opt = None
     try:
         opt = gtsam.LevenbergMarquardtOptimizer(wg.graph, wg.values, params)
+        e0, lam0 = opt.error(), opt.lambda_()
+    except GTSAM_ERRORS as exc:
+        status, reason = Status.NUMERICAL_FAILURE, f"gtsam: {gtsam_reason(exc)}"
+        trace.append(_record(0, float("nan"), float("nan"), 0.0, wg.values, wg, truth))
+    if opt is not None:
         t_opt = time.perf_counter()
-        trace.append(_record(0, opt.error(), opt.lambda_(), 0.0, wg.values, wg, truth))
+        trace.append(_record(0, e0, lam0, 0.0, wg.values, wg, truth))
         for it in range(1, config.max_iterations + 1):
-            e_before = opt.error()
-            opt.iterate()
-            e_after = opt.error()
-            values = gtsam.Values(opt.values())
-            trace.append(_record(it, e_after, opt.lambda_(), time.perf_counter() - t_opt, values, wg, truth))
-            if gtsam.checkConvergence(params, e_before, e_after) or _settled(trace, config.state_tol):
+            try:
+                e_before = opt.error()
+                opt.iterate()
+                e_after = opt.error()
+                values = gtsam.Values(opt.values())
+                lam = opt.lambda_()
+                done = gtsam.checkConvergence(params, e_before, e_after)
+            except GTSAM_ERRORS as exc:
+                status, reason = Status.NUMERICAL_FAILURE, f"gtsam: {gtsam_reason(exc)}"
+                break
+            trace.append(_record(it, e_after, lam, time.perf_counter() - t_opt, values, wg, truth))
+            if done or _settled(trace, config.state_tol):
                 converged = True
                 break
-        if not converged and config.max_iterations > 0:
-            status, reason = Status.NOT_CONVERGED, f"no convergence in {config.max_iterations} iterations"
-        elif config.max_iterations == 0:
-            converged = True
-    except GTSAM_ERRORS as exc:
-        status = Status.NUMERICAL_FAILURE
-        reason = f"gtsam: {gtsam_reason(exc)}"
-        if not trace:
-            trace.append(_record(0, float("nan"), float("nan"), 0.0, wg.values, wg, truth))
+        if status is Status.OK:
+            if config.max_iterations == 0:
+                converged = True
+            elif not converged:
+                status, reason = Status.NOT_CONVERGED, f"no convergence in {config.max_iterations} iterations"
     final = trace[-1]
     if not _state_finite(final):
         status, reason = Status.NUMERICAL_FAILURE, reason or "non-finite refined state"

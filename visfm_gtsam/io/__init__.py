@@ -1,5 +1,8 @@
 """Dataset readers and writers: the embedded EqVIO CSV, EuRoC ASL folders, TUM trajectories.
 
+(A whole recording -- IMU, rig and feature tracks from any of these -- is
+:func:`visfm_gtsam.recording.load_recording`, a layer above.)
+
 Readers return frozen dataclasses of the core types (:class:`ImuData`,
 :class:`Observations`, :class:`Rig`) with times in seconds from the start of
 the data and the dataset's own clock kept as ``t0_abs``.  A malformed file
@@ -9,9 +12,8 @@ raises :class:`DataFormatError` naming the file and the column, key or line.
 from .eqvio import EqvioData, default_eqvio_path, read_eqvio
 from .euroc import EurocData, ImuNoiseParams, read_euroc, read_euroc_camera_yaml, read_euroc_imu_yaml
 from .groundtruth import GroundTruth, GroundTruthStates
-from .recording import Recording, load_recording
 from .tum import TumTrajectory, read_tum, write_tum
 
 __all__ = ["EqvioData", "read_eqvio", "default_eqvio_path", "EurocData", "ImuNoiseParams", "read_euroc",
            "read_euroc_camera_yaml", "read_euroc_imu_yaml", "GroundTruth", "GroundTruthStates",
-           "TumTrajectory", "read_tum", "write_tum", "Recording", "load_recording"]
+           "TumTrajectory", "read_tum", "write_tum"]

@@ -48,6 +48,7 @@ GT_COLUMNS = ("timestamp", "p_RS_R_x", "p_RS_R_y", "p_RS_R_z", "q_RS_w", "q_RS_x
               "b_a_RS_S_x", "b_a_RS_S_y", "b_a_RS_S_z")
 CAM_COLUMNS = ("timestamp",)
 _RADTAN = ("radial-tangential", "radtan", "plumb_bob")
+_EQUIDISTANT = ("equidistant",)
 _NO_DISTORTION = ("none",)
 _GT_FOLDER = "state_groundtruth_estimate0"
 _NOISE_KEYS = (("gyro_noise_density", "gyroscope_noise_density"), ("gyro_random_walk", "gyroscope_random_walk"),
@@ -168,7 +169,9 @@ def read_euroc_camera_yaml(path) -> tuple:
     Required keys: T_BS (4x4), intrinsics [fu, fv, cu, cv] px, resolution
     [width, height] px.  camera_model must be pinhole (default); distortion_model
     radial-tangential (also radtan / plumb_bob; 4 or 5 OpenCV coefficients
-    k1 k2 p1 p2 [k3]) or none.
+    k1 k2 p1 p2 [k3]), equidistant (4 coefficients k1..k4, OpenCV's fisheye
+    model -> Camera(model="equidistant")) or none.  Optional (not in EuRoC):
+    row_time, the rolling-shutter readout time per image row, s (default 0).
     """
     path = find_file(as_path(path), gz=False)
     y = load_yaml(path)
@@ -184,15 +187,23 @@ def read_euroc_camera_yaml(path) -> tuple:
     if np.any(res <= 0) or np.any(res != np.round(res)):
         raise data_error(path, "resolution", "two positive integers [width, height]", f"{res.tolist()}")
     dmodel = y.get("distortion_model", "none" if "distortion_coefficients" not in y else "radial-tangential")
-    if not isinstance(dmodel, str) or dmodel.lower() not in _RADTAN + _NO_DISTORTION:
-        raise data_error(path, "distortion_model", f"one of {list(_RADTAN + _NO_DISTORTION)}", repr(dmodel))
+    if not isinstance(dmodel, str) or dmodel.lower() not in _RADTAN + _EQUIDISTANT + _NO_DISTORTION:
+        raise data_error(path, "distortion_model", f"one of {list(_RADTAN + _EQUIDISTANT + _NO_DISTORTION)}",
+                         repr(dmodel))
     dist = None
+    lens = "radtan"
     if dmodel.lower() in _RADTAN:
         dist = yaml_numbers(path, y, "distortion_coefficients", (4, 5))
+    elif dmodel.lower() in _EQUIDISTANT:
+        dist = yaml_numbers(path, y, "distortion_coefficients", (4,))
+        lens = "equidistant"
     rate = yaml_number(path, y, "rate_hz", required=False, positive=True)
+    row_time = yaml_number(path, y, "row_time", required=False, default=0.0)
+    if row_time < 0:
+        raise data_error(path, "row_time", "a non-negative readout time per row (s)", repr(row_time))
     K = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
     try:
-        cam = Camera(T, K=K, dist=dist, width=int(res[0]), height=int(res[1]))
+        cam = Camera(T, K=K, dist=dist, width=int(res[0]), height=int(res[1]), row_time=row_time, model=lens)
     except InputError as exc:  # pragma: no cover - the checks above cover Camera's contract
         raise data_error(path, exc.field, exc.expected, exc.actual) from None
     return cam, rate
@@ -266,7 +277,8 @@ def read_euroc(folder, *, max_imu_gap: float | None = None) -> EurocData:
     for folder_c in _camera_folders(mav0):
         cam, rate = read_euroc_camera_yaml(folder_c / "sensor.yaml")
         T = T_imu_b @ cam.T_imu_cam
-        cams.append(Camera(T, K=cam.K, dist=cam.dist, width=cam.width, height=cam.height))
+        cams.append(Camera(T, K=cam.K, dist=cam.dist, width=cam.width, height=cam.height, row_time=cam.row_time,
+                           model=cam.model))
         names.append(folder_c.name)
         rates.append(rate)
         csv = folder_c / "data.csv"

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import finite_scalar
+from .._checks import check_int, finite_scalar
 from ..errors import InputError
 from ..types import Camera, ImuData, Rig, Window, observations_from_pixels
 from .scene import add_pixel_noise, distort
@@ -87,10 +87,8 @@ class EurocTrackWindow:
 def euroc_frame_times(data, t0: float, n_frames: int, stride: int = 1, camera: int = 0) -> np.ndarray:
     """Frame times (n_frames,) s: the camera's image times from t0 on (every ``stride``-th),
     or the grid ``t0 + k stride / rate_hz`` when the dataset has no image list."""
-    if isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 2:
-        raise InputError("n_frames", "an integer >= 2", repr(n_frames))
-    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
-        raise InputError("stride", "a positive integer", repr(stride))
+    check_int("n_frames", n_frames, minimum=2)
+    check_int("stride", stride, minimum=1)
     t0 = finite_scalar("t0", t0)
     times = data.camera_times[camera] if data.camera_times else None
     if times is not None:
@@ -171,8 +169,7 @@ def euroc_window(data, t0: float, n_frames: int = 20, *, rng: np.random.Generato
     lo, hi = (finite_scalar("depth_range", float(d), positive=True) for d in depth_range)
     if hi < lo:
         raise InputError("depth_range", "(min, max) with min <= max", repr(depth_range))
-    if isinstance(n_anchors, bool) or not isinstance(n_anchors, (int, np.integer)) or n_anchors < 1:
-        raise InputError("n_anchors", "a positive integer", repr(n_anchors))
+    check_int("n_anchors", n_anchors, minimum=1)
 
     ft = euroc_frame_times(data, t0, n_frames, stride, camera=cam_idx[0])
     if not gt.covers(ft[0], ft[-1]):

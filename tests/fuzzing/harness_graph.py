@@ -1,7 +1,7 @@
 """Random inputs for fuzzing the GTSAM side (tests/test_fuzz_graph.py, scripts/fuzz_pipeline.py).
 
 * :func:`random_refine_case`: a random *valid* refinement -- a window of
-  :func:`visfm_gtsam.sim.fuzz.random_window` (every motion, rig and shutter
+  :func:`harness_closed_form.random_window` (every motion, rig and shutter
   kind, wrong matches, raw random tracks) or a named degenerate scene, a
   closed-form seed with random gates and solver options (``ok=False`` seeds
   included), and a random graph / LM configuration.  :func:`check_refine`
@@ -12,7 +12,7 @@
 * :func:`random_malformed_graph_call`: one random caller mistake against one
   public entry point of ``visfm_gtsam.graph`` (configs, build_graph, refine,
   export_for_smoother, VioSmoother.from_state / from_refine / add_imu /
-  add_frame / predict) or ``visfm_gtsam.pipeline`` (configs, VioPipeline,
+  add_frame / predict) or ``visfm_gtsam.vio`` (configs, VioPipeline,
   run_vio, initialise_window, init_at); it must raise :class:`InputError`.
 
 The valid objects the malformed calls start from are built once
@@ -28,15 +28,16 @@ from typing import Callable
 
 import numpy as np
 
-from ..closed_form import NO_GATES, OutlierConfig, solve_o2o, solve_p2o
-from ..errors import InputError
-from ..graph import GraphConfig, ImuNoiseModel, RefineConfig, RefineResult, build_graph, export_for_smoother, refine
-from ..graph.smoother import SmootherConfig, VioSmoother
-from ..pipeline import InitPolicyConfig, VioConfig, VioPipeline, init_at, initialise_window, run_vio
-from ..types import ClosedFormResult, Frame, Observations, Status, Window
-from .degenerate import DEGENERATE_SCENES, degenerate_scene
-from .fuzz import random_window
-from .scene import ImuNoise
+from visfm_gtsam.closed_form import NO_GATES, OutlierConfig, solve_o2o, solve_p2o
+from visfm_gtsam.errors import InputError
+from visfm_gtsam.graph import GraphConfig, ImuNoiseModel, RefineConfig, RefineResult, build_graph, export_for_smoother, refine
+from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
+from visfm_gtsam.cli.init import init_at
+from visfm_gtsam.vio import InitPolicyConfig, VioConfig, VioPipeline, initialise_window, run_vio
+from visfm_gtsam.types import ClosedFormResult, Frame, Observations, Status, Window
+from visfm_gtsam.sim.degenerate import DEGENERATE_SCENES, degenerate_scene
+from harness_closed_form import random_window
+from visfm_gtsam.sim.scene import ImuNoise
 
 __all__ = ["RefineCase", "random_refine_case", "check_refine", "GraphFuzzBase", "random_malformed_graph_call"]
 
@@ -138,8 +139,8 @@ class GraphFuzzBase:
     """Valid objects for the malformed calls: a 4 s stereo stream, a refined window and a recording."""
 
     def __init__(self, seed: int = 0):
-        from ..io import Recording
-        from .stream import simulate_stream
+        from visfm_gtsam.recording import Recording
+        from visfm_gtsam.sim.stream import simulate_stream
 
         rng = np.random.default_rng(seed)
         self.stream = s = simulate_stream(rng, duration=4.0, sigma_px=0.5, n_landmarks=1500)

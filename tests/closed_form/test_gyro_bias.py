@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from conftest import EUROC_V102
 from visfm_gtsam import solve_p2o
 from visfm_gtsam.closed_form.gyro_bias import estimate_gyro_bias
 from visfm_gtsam.metrics import gravity_error_deg, velocity_error
@@ -42,12 +43,11 @@ def test_noise_free_estimate_is_exact_to_integration_error():
 
 def test_real_euroc_imu_gyro_bias():
     """Real V1_02 IMU (real noise, real ~0.078 rad/s bias) with tracks synthesised from its ground truth."""
-    from pathlib import Path
 
     from visfm_gtsam.io import read_euroc
     from visfm_gtsam.sim import euroc_window
 
-    d = read_euroc(Path(__file__).parent / "data" / "euroc_v102_imu_gt_40s")
+    d = read_euroc(EUROC_V102)
     for t0 in (10.0, 20.0, 30.0):
         ew = euroc_window(d, t0, 21, rng=np.random.default_rng(int(t0)), sigma_px=0.5, subtract_acc_bias=True)
         tr = ew.truth

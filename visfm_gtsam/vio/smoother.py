@@ -54,12 +54,14 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, L, V, X
 
-from .._checks import describe, finite_scalar, float_array, int_array
+from .._checks import check_bool, check_int, describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..types import MAX_NORMALIZED_COORD, ImuData, Rig, Window
-from .build import projection_noises, ImuNoiseModel, check_bool, check_landmark_ids, make_preintegration_params, preintegrate
-from .refine import GTSAM_ERRORS, RefineResult
+from ..graph.build import ImuNoiseModel, check_landmark_ids, make_preintegration_params, preintegrate, projection_noises
+from ..graph.export import export_for_smoother
+from ..graph.refine import GTSAM_ERRORS, RefineResult
+from ..states import StateTrajectory
 
 __all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother", "check_frame"]
 
@@ -101,8 +103,7 @@ class SmootherConfig:
         for name in ("lm_min_obs", "relinearize_skip", "extra_updates"):
             v = getattr(self, name)
             low = 2 if name == "lm_min_obs" else 0
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise InputError(f"smoother.{name}", f"an integer >= {low}", repr(v))
+            check_int(f"smoother.{name}", v, minimum=low, expected=f"an integer >= {low}")
         if self.kf_max_dt < self.kf_min_dt:
             raise InputError("smoother.kf_max_dt", f">= kf_min_dt = {self.kf_min_dt}", repr(self.kf_max_dt))
         if self.kf_track_ratio > 1:
@@ -192,7 +193,7 @@ class VioSmoother:
         self._T_ic = [gtsam.Pose3(c.T_imu_cam) for c in rig.cameras]
         self._R_ic = rig.R_imu_cam
         self._p_ic = rig.p_imu_cam
-        self._focal = [float(c.K[0, 0]) if c.K is not None else config.default_focal for c in rig.cameras]
+        self._focal = [c.focal_or(config.default_focal) for c in rig.cameras]
         self._noise = projection_noises(rig, config.pixel_sigma, config.cauchy_k, config.default_focal)
         self._cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
         self._imu_t: list = []
@@ -371,8 +372,8 @@ class VioSmoother:
         """The latest keyframe's state."""
         return self._frame_estimate(self._kf_times[-1], gtsam.NavState(self._pose, self._vel), True, 0.0, 0)
 
-    def keyframe_states(self) -> dict:
-        """Smoothed states of every keyframe so far: t (K,), R_wb (K,3,3), p_w, v_w (K,3), acc_bias, gyro_bias (K,3).
+    def keyframe_states(self) -> StateTrajectory:
+        """Smoothed states of every keyframe so far (world frame of the smoother, times s).
 
         Keyframes before the last reset (if any) are not included.
         """
@@ -382,8 +383,10 @@ class VioSmoother:
         p = np.array([vals.atPose3(X(k)).translation() for k in ks])
         v = np.array([vals.atVector(V(k)) for k in ks])
         b = [vals.atConstantBias(B(k)) for k in ks]
-        return {"t": np.array([self._kf_times[k] for k in ks]), "R_wb": R, "p_w": p, "v_w": v,
-                "acc_bias": np.array([x.accelerometer() for x in b]), "gyro_bias": np.array([x.gyroscope() for x in b])}
+        if not ks:
+            return StateTrajectory.empty()
+        return StateTrajectory(np.array([self._kf_times[k] for k in ks]), R, p, v,
+                               np.array([x.accelerometer() for x in b]), np.array([x.gyroscope() for x in b]))
 
     def covariance(self) -> dict:
         """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6).
@@ -621,25 +624,21 @@ class VioSmoother:
 
 
 def _priors_start(result: RefineResult, config: SmootherConfig):
-    """(graph, values, keyframe times): the newest refined keyframe as keyframe 0, priors from its marginals."""
-    from .export import export_for_smoother
+    """(graph, values, keyframe times): the newest refined keyframe renumbered as keyframe 0, with the
+    priors of :func:`export_for_smoother` (its marginals, inflated by ``config.prior_inflate``)."""
     h = export_for_smoother(result, inflate=config.prior_inflate)
-    pose, vel, bias = h.navstate.pose(), h.navstate.velocity(), h.bias
+    k = h.index
     graph = gtsam.NonlinearFactorGraph()
-    graph.add(gtsam.PriorFactorPose3(X(0), pose, gtsam.noiseModel.Gaussian.Covariance(
-        _psd(config.prior_inflate * result.cov_pose_last))))
-    graph.add(gtsam.PriorFactorVector(V(0), vel, gtsam.noiseModel.Gaussian.Covariance(
-        _psd(config.prior_inflate * result.cov_velocity_last))))
-    graph.add(gtsam.PriorFactorConstantBias(B(0), bias, gtsam.noiseModel.Gaussian.Covariance(
-        _psd(config.prior_inflate * result.cov_bias_last))))
+    for i in range(h.priors.size()):
+        f = h.priors.at(i)
+        if isinstance(f, gtsam.PriorFactorPose3):
+            graph.add(gtsam.PriorFactorPose3(X(0), f.prior(), f.noiseModel()))
+        elif isinstance(f, gtsam.PriorFactorVector):
+            graph.add(gtsam.PriorFactorVector(V(0), f.prior(), f.noiseModel()))
+        elif isinstance(f, gtsam.PriorFactorConstantBias):
+            graph.add(gtsam.PriorFactorConstantBias(B(0), f.prior(), f.noiseModel()))
     values = gtsam.Values()
-    values.insert(X(0), pose)
-    values.insert(V(0), vel)
-    values.insert(B(0), bias)
-    return graph, values, [float(result.keyframe_times[-1])]
-
-
-def _psd(c: np.ndarray, floor: float = 1e-12) -> np.ndarray:
-    c = 0.5 * (c + c.T)
-    w, U = np.linalg.eigh(c)
-    return (U * np.maximum(w, floor)) @ U.T
+    values.insert(X(0), h.initial.atPose3(X(k)))
+    values.insert(V(0), h.initial.atVector(V(k)))
+    values.insert(B(0), h.initial.atConstantBias(B(k)))
+    return graph, values, [float(h.time)]

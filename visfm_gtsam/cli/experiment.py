@@ -46,7 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _list() -> str:
-    from . import EXPERIMENTS
+    from ..experiments import EXPERIMENTS
 
     width = max(len(n) for n in EXPERIMENTS)
     return "\n".join(f"{n:<{width}}  {e.title}" for n, e in EXPERIMENTS.items())
@@ -54,9 +54,9 @@ def _list() -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``args.name``; returns an exit code.  Caller mistakes raise :class:`ConfigError`."""
-    from . import EXPERIMENTS, get_experiment
     from ..config import dump_yaml, load_config
-    from .runner import run_experiment
+    from ..experiments import EXPERIMENTS, get_experiment
+    from ..experiments.runner import run_experiment
 
     if args.list:
         print(_list())

@@ -20,15 +20,15 @@ from typing import Callable
 
 import numpy as np
 
-from ..backend import numba_available
-from ..closed_form import NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
-from ..errors import InputError
-from ..kinematics import ImuKinematics
-from ..lie import so3_exp
-from ..types import Camera, ClosedFormResult, ImuData, Observations, Rig, Window, observations_from_pixels
-from .contamination import corrupt_tracks
-from .scene import ImuNoise, SimSequence, make_rig
-from .trajectory import (constant_velocity_trajectory, planar_translation_trajectory, pure_rotation_trajectory,
+from visfm_gtsam.backend import numba_available
+from visfm_gtsam.closed_form import NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
+from visfm_gtsam.errors import InputError
+from visfm_gtsam.kinematics import ImuKinematics
+from visfm_gtsam.lie import so3_exp
+from visfm_gtsam.types import Camera, ClosedFormResult, ImuData, Observations, Rig, Window, observations_from_pixels
+from visfm_gtsam.sim.contamination import corrupt_tracks
+from visfm_gtsam.sim.scene import ImuNoise, SimSequence, make_rig
+from visfm_gtsam.sim.trajectory import (constant_velocity_trajectory, planar_translation_trajectory, pure_rotation_trajectory,
                          static_trajectory, walking_trajectory)
 
 __all__ = ["SolveCase", "random_window", "random_solve_case", "random_malformed_call", "check_result",
@@ -400,7 +400,7 @@ def _m_solver(rng, imu, obs, cam):
             t0 = w.t0
 
             def at(self, t):
-                from ..kinematics import KinematicTerms
+                from visfm_gtsam.kinematics import KinematicTerms
                 n = np.atleast_1d(t).shape[0]
                 return KinematicTerms(np.zeros(n), np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3, 3)))
         kw["kinematics"] = BadKin()
@@ -409,7 +409,7 @@ def _m_solver(rng, imu, obs, cam):
             t0 = w.t0
 
             def at(self, t):
-                from ..kinematics import KinematicTerms
+                from visfm_gtsam.kinematics import KinematicTerms
                 n = np.atleast_1d(t).shape[0]
                 R = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
                 return KinematicTerms(np.zeros(n), R, np.full((n, 3), np.nan), np.zeros((n, 3, 3)))

@@ -240,7 +240,8 @@ def _gzip_damage(rng, raw: bytes) -> tuple[bytes, str]:
 
 def random_malformed_file(rng: np.random.Generator, folder: Path) -> FileCase:
     """A damaged dataset file under ``folder`` (a fresh subfolder per call) and the thunk that reads it."""
-    from ..io import load_recording, read_eqvio, read_euroc, read_tum
+    from visfm_gtsam.io import read_eqvio, read_euroc, read_tum
+    from visfm_gtsam.recording import load_recording
 
     folder = Path(folder) / f"case{int(rng.integers(1 << 62))}"
     paths = write_valid_files(folder, rng)

@@ -5,9 +5,9 @@ import pytest
 
 from visfm_gtsam import InputError
 from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
-from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
+from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
 from visfm_gtsam.metrics import drift_errors
-from visfm_gtsam.pipeline import InitPolicyConfig, VioConfig, run_vio
+from visfm_gtsam.vio.policy import InitPolicyConfig, VioConfig, run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig, static_trajectory
 from visfm_gtsam.sim.stream import simulate_stream
 

@@ -13,18 +13,18 @@ from pathlib import Path
 
 import numpy as np
 
-from .closed_form import NO_GATES, solve_o2o, solve_p2o
-from .errors import InputError
-from .metrics import ate_rmse, gravity_error_deg, point_errors, velocity_error
-from .sim import SimSequence, make_rig, walking_trajectory
+from ..closed_form import NO_GATES, solve_o2o, solve_p2o
+from ..errors import InputError
+from ..metrics import ate_rmse, gravity_error_deg, point_errors, velocity_error
+from ..sim import SimSequence, make_rig, walking_trajectory
 
 __all__ = ["run_demo", "run_vio_command", "synthetic_table", "load_vio_config"]
 
 
 def load_vio_config(config_file=None, overrides=()):
     """VioConfig from an optional YAML file and ``key=value`` overrides."""
-    from .config import load_config
-    from .pipeline import VioConfig
+    from ..config import load_config
+    from ..vio.policy import VioConfig
 
     if config_file is None and not overrides:
         return VioConfig()
@@ -34,8 +34,8 @@ def load_vio_config(config_file=None, overrides=()):
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
                     recording=None, print_fn=print) -> int:
     """``visfm vio``: load, run, write outputs, print a summary; returns the exit code."""
-    from .io import load_recording
-    from .pipeline import run_vio
+    from ..recording import load_recording
+    from ..vio.policy import run_vio
     from .report import summary_lines, write_run
 
     cfg = load_vio_config(config_file, overrides)
@@ -60,7 +60,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     if rec.truth is not None and run.estimates:
         t = np.array([e.t for e in run.estimates])
         p_online = np.array([e.p_w for e in run.estimates])
-        p_final = run.smoothed["p_w"] if run.smoothed is not None else p_online
+        p_final = run.smoothed.p_w if run.smoothed is not None else p_online
         ok = (t >= rec.truth.t_start) & (t <= rec.truth.t_end)
         if ok.sum() > 2:
             p_true = rec.truth.at(t[ok]).p_w

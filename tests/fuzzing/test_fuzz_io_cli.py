@@ -19,8 +19,9 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from visfm_gtsam import InputError
 from visfm_gtsam.cli import main
-from visfm_gtsam.io import load_recording, read_eqvio
-from visfm_gtsam.sim.fuzz_io import random_bad_argv, random_malformed_file, write_valid_files
+from visfm_gtsam.io import read_eqvio
+from visfm_gtsam.recording import load_recording
+from harness_io import random_bad_argv, random_malformed_file, write_valid_files
 
 FUZZ = dict(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 SEEDS = st.integers(0, 2**63 - 1)

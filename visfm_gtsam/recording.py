@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
-from ..types import ImuData, Rig, frames_from_observations
+from ._checks import check_int, finite_scalar
+from .errors import InputError
+from .types import ImuData, Rig, frames_from_observations
 
 __all__ = ["Recording", "load_recording"]
 
@@ -60,13 +61,11 @@ class Recording:
 
 def load_recording(path=None, *, euroc_pixel_sigma: float = 0.5, seed: int = 0) -> Recording:
     """Read a supported dataset (see module doc) into a :class:`Recording`."""
-    from .._checks import finite_scalar
-    from ._common import as_path
-    from .eqvio import default_eqvio_path, read_eqvio
+    from .io._common import as_path
+    from .io.eqvio import default_eqvio_path, read_eqvio
 
     euroc_pixel_sigma = finite_scalar("euroc_pixel_sigma", euroc_pixel_sigma, nonneg=True)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InputError("seed", "a non-negative integer", repr(seed))
+    check_int("seed", seed, minimum=0)
     if path is None:
         p = default_eqvio_path()
     else:
@@ -82,13 +81,13 @@ def load_recording(path=None, *, euroc_pixel_sigma: float = 0.5, seed: int = 0) 
 
 
 def _euroc(p: Path, sigma: float, seed: int) -> Recording:
-    from .euroc import read_euroc
+    from .io.euroc import read_euroc
 
     d = read_euroc(p)
     if d.ground_truth is None:
         raise InputError(f"{p}: mav0/state_groundtruth_estimate0", "ground truth to synthesise feature tracks from "
                          "(this package has no image front end)", "no ground-truth folder")
-    from ..sim.euroc_tracks import euroc_stream
+    from .sim.euroc_tracks import euroc_stream
 
     frames = euroc_stream(d, rng=np.random.default_rng(seed), sigma_px=sigma)
     return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs), truth=d.ground_truth,

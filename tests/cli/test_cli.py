@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import ROOT
 from visfm_gtsam.cli import main
 from visfm_gtsam.io import read_tum
 
@@ -67,18 +68,17 @@ def test_vio_outputs_tum_csv_and_plots(tmp_path, capsys):
 
 
 def test_console_script_runs_and_help():
-    r = subprocess.run([sys.executable, "-m", "visfm_gtsam.cli", "--help"], capture_output=True, text=True)
+    r = subprocess.run([sys.executable, "-m", "visfm_gtsam.cli.main", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "demo" in r.stdout and "init" in r.stdout and "vio" in r.stdout
 
 
 def test_vio_config_preset_equals_defaults_and_overrides(tmp_path):
-    from pathlib import Path
 
     from visfm_gtsam import ConfigError
-    from visfm_gtsam.demo import load_vio_config
-    from visfm_gtsam.pipeline import VioConfig
+    from visfm_gtsam.cli.demo import load_vio_config
+    from visfm_gtsam.vio.policy import VioConfig
 
-    preset = Path(__file__).resolve().parent.parent / "configs" / "vio.yaml"
+    preset = ROOT / "configs" / "vio.yaml"
     assert load_vio_config(preset) == VioConfig()
     cfg = load_vio_config(preset, ["smoother.pixel_sigma=0.7", "policy.window_frames=12"])
     assert cfg.smoother.pixel_sigma == 0.7 and cfg.policy.window_frames == 12

@@ -18,7 +18,7 @@ from hypothesis.extra import numpy as hnp
 from visfm_gtsam import (Camera, ImuData, InputError, Observations, OutlierConfig, Rig, Window, solve_o2o,
                          solve_p2o)
 from visfm_gtsam.sim import SimSequence, make_rig, walking_trajectory
-from visfm_gtsam.sim.fuzz import check_result, random_malformed_call, random_solve_case
+from harness_closed_form import check_result, random_malformed_call, random_solve_case
 
 FUZZ = dict(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 SEEDS = st.integers(0, 2**63 - 1)

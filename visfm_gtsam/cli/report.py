@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .io.tum import write_tum
-from .pipeline import VioRun
+from ..io.tum import write_tum
+from ..vio.policy import VioRun
 
 __all__ = ["write_run", "summary_lines", "CSV_COLUMNS"]
 
@@ -23,7 +23,7 @@ def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict
     """Write the outputs of a run; returns their paths.
 
     * ``out`` (TUM, dataset clock): the smoother's final estimate at every
-      processed frame (:func:`visfm_gtsam.pipeline.smooth_frames`);
+      processed frame (:func:`visfm_gtsam.vio.interpolate.final_estimate`);
     * ``<stem>_online.txt`` (TUM): what the smoother knew when each frame arrived;
     * ``<stem>.csv``: the online per-frame estimate with velocity, biases and
       update time (columns :data:`CSV_COLUMNS`);
@@ -48,7 +48,7 @@ def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict
     write_tum(paths["tum_online"], t + t0_abs, p, R)
     sm = run.smoothed
     if sm is not None:
-        write_tum(out, sm["t"] + t0_abs, sm["p_w"], sm["R_wb"])
+        write_tum(out, sm.t + t0_abs, sm.p_w, sm.R_wb)
     else:
         write_tum(out, t + t0_abs, p, R)
     with open(paths["csv"], "w", newline="") as fh:
@@ -60,7 +60,7 @@ def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict
                        + [repr(float(x)) for x in bg[i]] + [f"{e.update_time * 1e3:.4f}", int(e.keyframe)])
     if plots:
         if sm is not None:
-            paths.update(_plots(out, t, sm["p_w"], sm["v_w"], sm["acc_bias"], sm["gyro_bias"], run, p))
+            paths.update(_plots(out, t, sm.p_w, sm.v_w, sm.acc_bias, sm.gyro_bias, run, p))
         else:
             paths.update(_plots(out, t, p, v, ba, bg, run, None))
     return paths
@@ -138,10 +138,10 @@ def summary_lines(run: VioRun) -> list[str]:
         lines.append(f"update time per frame: median {np.median(ut):.2f} ms, p95 {np.percentile(ut, 95):.2f} ms, "
                      f"max {ut.max():.1f} ms (keyframes: median {np.median(kfu) if kfu.size else 0:.1f} ms)")
         sm = run.smoothed
-        p = sm["p_w"] if sm is not None else np.array([e.p_w for e in est])
+        p = sm.p_w if sm is not None else np.array([e.p_w for e in est])
         length = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
         ext = np.ptp(p, axis=0)
-        speed = np.linalg.norm(sm["v_w"] if sm is not None else np.array([e.v_w for e in est]), axis=1)
+        speed = np.linalg.norm(sm.v_w if sm is not None else np.array([e.v_w for e in est]), axis=1)
         lines.append(f"trajectory (final estimate): {length:.1f} m long, extent {ext[0]:.2f} x {ext[1]:.2f} x {ext[2]:.2f} m, "
                      f"speed median {np.median(speed):.2f} m/s (max {speed.max():.2f})")
         last = est[-1]

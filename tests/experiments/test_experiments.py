@@ -16,7 +16,7 @@ from visfm_gtsam.experiments import (EXPERIMENTS, IntegrationTimeConfig, NoiseSw
 from visfm_gtsam.experiments.accuracy import SolverName
 from visfm_gtsam.experiments.scene import realisation_rngs, realisation_seed
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: overrides that make every experiment a few tasks of a few realisations
 TINY = {

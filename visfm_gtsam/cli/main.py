@@ -12,7 +12,7 @@ import argparse
 import os
 import sys
 
-from .errors import InputError, VisfmError
+from ..errors import InputError, VisfmError
 
 __all__ = ["main", "build_parser"]
 
@@ -38,7 +38,7 @@ def _run_demo(args) -> int:
 
 
 def _add_init(sub):
-    from .pipeline import InitDefaults
+    from .init import InitDefaults
     d = InitDefaults()
     p = sub.add_parser("init", help="initialise on the window that starts at --t0 (closed form + gates + LM)")
     p.add_argument("data", nargs="?", default=None, help="EqVIO CSV or EuRoC ASL folder (default: embedded data)")
@@ -56,7 +56,7 @@ def _add_init(sub):
 def _run_init(args) -> int:
     import json
 
-    from .pipeline import init_at
+    from .init import init_at
 
     ba = None
     if args.acc_bias is not None:
@@ -97,7 +97,7 @@ def _run_vio(args) -> int:
 def _add_experiment(sub):
     p = sub.add_parser("experiment", help="run a paper experiment (see --list)")
     try:
-        from .experiments import cli as exp_cli
+        from . import experiment as exp_cli
     except ImportError:  # pragma: no cover - the experiments package is optional at import time
         p.set_defaults(func=lambda a: _fail("experiments are not available in this install"))
         return

@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 import yaml
 
+from conftest import EUROC_V102
 from visfm_gtsam import DataFormatError, InputError
 from visfm_gtsam.io import (GroundTruth, read_eqvio, read_euroc, read_euroc_camera_yaml, read_euroc_imu_yaml,
                             read_tum, write_tum)
 from visfm_gtsam.lie import quat_to_rot, rot_to_quat, so3_exp, so3_log
 
-EUROC = Path(__file__).parent / "data" / "euroc_v102_imu_gt_40s"
+EUROC = EUROC_V102
 
 
 def fmt_error(exc_info, path, *parts):
@@ -396,8 +397,8 @@ YAML_CASES = {
     "T_BS data size": (CAM, lambda s: s.replace("0.0, 0.0, 0.0, 1.0]", "0.0, 0.0, 1.0]"), ("T_BS.data", "16")),
     "T_BS not rigid": (CAM, lambda s: s.replace("0.999598781151", "0.9"), ("T_BS", "rigid")),
     "T_BS missing": (CAM, lambda s: s.replace("T_BS:", "T_XX:"), ("T_BS", "missing")),
-    "distortion model": (CAM, lambda s: s.replace("radial-tangential", "equidistant"),
-                         ("distortion_model", "equidistant")),
+    "distortion model": (CAM, lambda s: s.replace("radial-tangential", "fov"),
+                         ("distortion_model", "'fov'")),
     "distortion size": (CAM, lambda s: s.replace("[-0.28368365,", "[-0.28368365, 0.1, 0.2,"),
                         ("distortion_coefficients", "6 values")),
     "camera model": (CAM, lambda s: s.replace("pinhole", "omni"), ("camera_model", "omni")),

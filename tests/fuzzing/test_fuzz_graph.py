@@ -22,11 +22,11 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from visfm_gtsam import InputError, Observations, Rig, Status, solve_p2o
 from visfm_gtsam.graph import GraphConfig, RefineConfig, build_graph, export_for_smoother, refine
-from visfm_gtsam.graph.smoother import SmootherConfig, VioSmoother
-from visfm_gtsam.pipeline import VioConfig, VioPipeline, run_vio
+from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
+from visfm_gtsam.vio.policy import VioConfig, VioPipeline, run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.degenerate import degenerate_scene
-from visfm_gtsam.sim.fuzz_graph import GraphFuzzBase, check_refine, random_malformed_graph_call, random_refine_case
+from harness_graph import GraphFuzzBase, check_refine, random_malformed_graph_call, random_refine_case
 from visfm_gtsam.sim.stream import simulate_stream
 from visfm_gtsam.types import Frame
 
@@ -192,7 +192,7 @@ def test_smoother_reset_path_after_an_indeterminate_update():
     assert np.all(np.isfinite(est.p_w)) and np.linalg.norm(est.p_w - p_true) < 0.5
     cov = sm.covariance()
     assert np.all(np.isfinite(cov["pose"])) and np.all(np.isfinite(cov["velocity"]))
-    assert sm.keyframe_states()["t"][0] >= 0.5  # keyframes before the reset are gone, as documented
+    assert sm.keyframe_states().t[0] >= 0.5  # keyframes before the reset are gone, as documented
 
 
 def test_graph_seed_that_isam_refuses_starts_from_priors(base):

@@ -7,11 +7,11 @@ stereo windows at t0 = 5, 10, ..., 35 s): with the ground-truth gyro bias
 27-121 cm/s (median 54) and 1.9-6.9 deg (median 3.7).
 """
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import EUROC_V102
 from visfm_gtsam import InputError, solve_p2o
 from visfm_gtsam.io import read_euroc
 from visfm_gtsam.kinematics import ImuKinematics
@@ -19,7 +19,7 @@ from visfm_gtsam.lie import so3_log
 from visfm_gtsam.metrics import gravity_error_deg
 from visfm_gtsam.sim import euroc_frame_times, euroc_window
 
-EUROC = Path(__file__).parent / "data" / "euroc_v102_imu_gt_40s"
+EUROC = EUROC_V102
 T0S = (5.01, 10.01, 15.01, 20.01, 25.01, 30.01, 35.01)  # on the 40 Hz ground-truth grid
 
 
