@@ -81,7 +81,8 @@ def _scene_rows(seed: int):
 
     sw = degenerate_scene("walking", stereo=True, rng=rng(seed + 4), imu_noise=NOISY_IMU)
     w, imu, tr = sw.window, sw.window.imu, sw.truth
-    solve_row("accelerometer scale", "acc x 1.3", Window(ImuData(imu.t, imu.gyro, 1.3 * imu.acc), w.rig, w.obs, w.t0), tr)
+    solve_row("accelerometer scale", "acc x 1.3", Window(ImuData(imu.t, imu.gyro, 1.3 * imu.acc), w.rig, w.obs, w.t0),
+              tr)
     solve_row("time offset", "IMU clock 30 ms late", Window(ImuData(imu.t + 0.03, imu.gyro, imu.acc), w.rig, w.obs,
                                                              w.t0), tr)
     solve_row("gyro sign", "gyro x -1", Window(ImuData(imu.t, -imu.gyro, imu.acc), w.rig, w.obs, w.t0), tr)
@@ -107,7 +108,8 @@ def _scene_rows(seed: int):
     gap_t = np.r_[np.arange(20) * 0.01, 0.5 + np.arange(20) * 0.01]
     bad_calls = [
         ("gyro shape", "gyro (K, 2)", lambda: ImuData(t, np.zeros((K, 2)), acc)),
-        ("non-finite IMU", "acc with a NaN", lambda: ImuData(t, gyro, np.where(np.arange(K)[:, None] == 7, np.nan, acc))),
+        ("non-finite IMU", "acc with a NaN",
+         lambda: ImuData(t, gyro, np.where(np.arange(K)[:, None] == 7, np.nan, acc))),
         ("duplicate timestamp", "imu.t[10] = imu.t[9]", lambda: ImuData(np.r_[t[:10], t[9], t[11:]], gyro, acc)),
         ("decreasing timestamp", "imu.t[10] < imu.t[9]", lambda: ImuData(np.r_[t[:10], t[9] - 0.005, t[11:]], gyro,
                                                                           acc)),
@@ -391,8 +393,9 @@ def lm_experiment(seed: int, step: int = 6):
                 acc[((frac, mode), name)]["v"].append(100 * rr.trace[-1].v_err)
                 acc[((frac, mode), name)]["g"].append(rr.trace[-1].g_err_deg)
     cv, cg = np.mean(acc["clean"]["v"]), np.mean(acc["clean"]["g"])
-    lines = [f"Closed form followed by Levenberg-Marquardt (Cauchy loss, pixel sigma 0.3 px, observations rejected by "
-             f"the outlier stage left out of the graph); {n_win} windows (seed {seed}), means; ratios to the clean run.",
+    lines = [f"Closed form followed by Levenberg-Marquardt (Cauchy loss, pixel sigma 0.3 px, observations rejected "
+             f"by the outlier stage left out of the graph); {n_win} windows (seed {seed}), means; ratios to the "
+             "clean run.",
              "",
              "| contamination | wrong matches | outlier stage | mean velocity error % | x clean | "
              "mean gravity error deg | x clean |",

@@ -1,4 +1,4 @@
-"""The public API as the README shows it, and the layering rules of DESIGN.md."""
+"""The public API as the README shows it, and the layering rules of docs/design.md."""
 
 import subprocess
 import sys
@@ -77,3 +77,106 @@ def test_raise_for_status_turns_a_status_into_an_exception():
     good = SimSequence(walking_trajectory(np.random.default_rng(0)), make_rig(), duration=2.0).window(
         5, 5, 3, rng=np.random.default_rng(1)).window
     assert solve_p2o(good).raise_for_status().status is Status.OK
+
+
+# ----------------------------------------------------------------------------- layering
+
+#: Stages bottom up (docs/design.md, "Layout"): a module may import its own rank or below.
+_RANK = {
+    "errors": 0, "_checks": 0, "lie": 0, "types": 0, "states": 0, "backend": 0, "_kernels": 0, "kinematics": 0,
+    "metrics": 0, "config": 0,
+    "closed_form": 1, "io": 1,
+    "sim": 2, "frontend": 2,
+    "graph": 3,
+    "vio": 4,
+    "recording": 5, "warmup": 5, "experiments": 5,
+    "cli": 6,
+}
+
+
+def _package_imports():
+    """{module: {imported module, ...}} over every import statement of the package, function-level included."""
+    import ast
+    from pathlib import Path
+
+    root = Path(visfm_gtsam.__file__).parent
+    graph = {}
+    for path in root.rglob("*.py"):
+        rel = path.relative_to(root.parent).with_suffix("")
+        parts = list(rel.parts)
+        is_pkg = parts[-1] == "__init__"
+        if is_pkg:
+            parts = parts[:-1]
+        name = ".".join(parts)
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = parts if is_pkg else parts[:-1]
+                    base = base[: len(base) - (node.level - 1)]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                if mod.startswith("visfm_gtsam"):
+                    deps.add(mod)
+                    deps.update(f"{mod}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.Import):
+                deps.update(a.name for a in node.names if a.name.startswith("visfm_gtsam"))
+        graph[name] = deps
+    return graph
+
+
+def _stage(module: str) -> str | None:
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else None
+
+
+def test_every_module_has_a_stage():
+    for mod in _package_imports():
+        if mod != "visfm_gtsam":
+            assert _stage(mod) in _RANK, f"{mod}: add its stage to _RANK (and to docs/design.md)"
+
+
+def test_imports_point_down_the_pipeline():
+    bad = []
+    for mod, deps in _package_imports().items():
+        if mod == "visfm_gtsam":  # the package's lazy public exports
+            continue
+        for dep in deps:
+            s = _stage(dep)
+            if s is None or s not in _RANK:
+                continue
+            if _RANK[s] > _RANK[_stage(mod)]:
+                bad.append(f"{mod} imports {dep}")
+    assert not bad, bad
+
+
+def test_no_import_cycle():
+    graph = _package_imports()
+    mods = set(graph)
+    # an edge to one's own parent package (``from . import x``) is not a cycle: the package is initialised first
+    edges = {m: {d for d in deps if d in mods and d != m and not m.startswith(d + ".")} for m, deps in graph.items()}
+    edges.pop("visfm_gtsam", None)
+    for m in edges:
+        edges[m].discard("visfm_gtsam")
+    state = {}
+
+    def visit(m, stack):
+        state[m] = 1
+        for d in edges.get(m, ()):
+            if state.get(d) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(stack + [m, d]))
+            if d not in state:
+                visit(d, stack + [m])
+        state[m] = 2
+
+    for m in edges:
+        if m not in state:
+            visit(m, [])
+
+
+def test_no_test_harness_in_the_package():
+    from pathlib import Path
+
+    root = Path(visfm_gtsam.__file__).parent
+    assert not [p for p in root.rglob("*.py") if "fuzz" in p.name or p.name.startswith("test_")]

@@ -23,8 +23,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["build_grid", "integrate", "eval_terms", "eval_velocity", "point_index", "p2o_accumulate", "p2o_backsubstitute",
-           "rotation_stats"]
+__all__ = ["build_grid", "integrate", "eval_terms", "eval_velocity", "point_index", "p2o_accumulate",
+           "p2o_backsubstitute", "rotation_stats"]
 
 
 @njit(cache=True, fastmath=False)

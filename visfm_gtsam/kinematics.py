@@ -12,7 +12,7 @@ convention (``corrected = measured - b_a``); the paper's bias compensation is
 ``-b_a``.
 
 Second-order scheme (the literal rectangle rule of eq. 3 is first order and
-costs ~18 % velocity error at 200 Hz over 0.4 s, see DESIGN.md):
+costs ~18 % velocity error at 200 Hz over 0.4 s, see docs/design.md):
 
 1. Grid = t0, every IMU sample strictly inside (t0, t_end), t_end; gyro and
    specific force linearly interpolated to the grid ends.

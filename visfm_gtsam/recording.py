@@ -48,14 +48,40 @@ class Recording:
     def duration(self) -> float:
         return float(min(self.frames[-1].t, self.imu.t[-1]) - self.frames[0].t) if self.frames else 0.0
 
-    def frame_index_at(self, t: float) -> int:
+    def window(self, t0: float, frames: int = 15, stride: int = 3):
+        """A :class:`Window` of ``frames`` frames every ``stride``-th, from the first frame at or after ``t0``.
+
+        t0: s from the data start (the recording's clock).  The defaults (15 frames every 3rd: 2.1 s
+        at 20 Hz) are ``visfm init``'s.  Tracks seen once in the window are dropped.  InputError when
+        the window does not fit in the data or holds no track.
+        """
+        from .vio.initialise import frames_window
+
+        t0 = finite_scalar("t0", t0)
+        check_int("frames", frames, minimum=3)
+        check_int("stride", stride, minimum=1)
+        span = (frames - 1) * stride
+        if span >= len(self.frames):
+            raise InputError("frames", f"a window of {frames} frames every {stride} inside the data's "
+                             f"{len(self.frames)} frames (at most {(len(self.frames) - 1) // stride + 1} frames at "
+                             "this stride)", repr(frames))
+        i0 = self.frame_index_at(t0, field="t0")
+        if i0 + span >= len(self.frames):
+            raise InputError("t0", f"a window of {frames} frames every {stride} inside the data "
+                             f"(last start {self.frames[len(self.frames) - 1 - span].t:.2f} s)", f"{t0!r}")
+        w = frames_window(self.imu, self.rig, self.frames[i0:i0 + span + 1], stride)
+        if w is None:
+            raise InputError("t0", "a window with feature tracks", f"no track in the window at {t0!r}")
+        return w
+
+    def frame_index_at(self, t: float, field: str = "--t0") -> int:
         """Index of the first frame at or after time t (s from the data start)."""
         times = np.array([f.t for f in self.frames])
         if not times.size:
             raise InputError("DATA", "a recording with frames", "no frame")
         i = int(np.searchsorted(times, t - 1e-9))
         if i >= len(self.frames):
-            raise InputError("--t0", f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
+            raise InputError(field, f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
         return i
 
 

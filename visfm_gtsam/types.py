@@ -1,7 +1,7 @@
 """Data model: IMU samples, cameras, rig, observations, window and results.
 
 All containers are frozen dataclasses validated at construction; arrays are
-stored as read-only float64/int64 copies.  Conventions (see DESIGN.md):
+stored as read-only float64/int64 copies.  Conventions (see docs/design.md):
 
 * ``ImuData.acc`` is specific force in the IMU frame (level and at rest it reads
   +9.81 on the up axis), the convention of ``gtsam.PreintegrationParams.MakeSharedU``.

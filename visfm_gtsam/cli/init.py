@@ -23,7 +23,7 @@ __all__ = ["InitDefaults", "init_at"]
 
 @dataclass(frozen=True)
 class InitDefaults:
-    """Recommended window for ``visfm init`` on real 20 Hz data (see README, "Real data"):
+    """Recommended window for ``visfm init`` on real 20 Hz data (see docs/real_data.md):
     15 frames every 3rd frame, i.e. 2.1 s."""
 
     frames: int = 15
@@ -41,7 +41,7 @@ def init_at(data, t0: float, *, frames: int = InitDefaults.frames, stride: int =
     known_acc_bias (3,) m/s^2 (gtsam sign): an accelerometer bias known from
     elsewhere (a previous run, a calibration); it is removed from the IMU and
     held in LM.  A 2 s window cannot separate that bias from the tilt (see
-    README, "Real data"), so a known bias is what brings the gravity direction
+    docs/real_data.md), so a known bias is what brings the gravity direction
     below ~0.5 deg.
     Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu,
     g0_imu, acc_bias, gyro_bias, iterations, solver; plus details).

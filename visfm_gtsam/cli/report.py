@@ -142,7 +142,8 @@ def summary_lines(run: VioRun) -> list[str]:
         length = float(np.sum(np.linalg.norm(np.diff(p, axis=0), axis=1)))
         ext = np.ptp(p, axis=0)
         speed = np.linalg.norm(sm.v_w if sm is not None else np.array([e.v_w for e in est]), axis=1)
-        lines.append(f"trajectory (final estimate): {length:.1f} m long, extent {ext[0]:.2f} x {ext[1]:.2f} x {ext[2]:.2f} m, "
+        lines.append(f"trajectory (final estimate): {length:.1f} m long, "
+                     f"extent {ext[0]:.2f} x {ext[1]:.2f} x {ext[2]:.2f} m, "
                      f"speed median {np.median(speed):.2f} m/s (max {speed.max():.2f})")
         last = est[-1]
         lines.append(f"final biases: acc {np.round(last.acc_bias, 3).tolist()} m/s^2, "

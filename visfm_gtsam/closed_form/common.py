@@ -273,7 +273,8 @@ def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bi
         dev = abs(np.linalg.norm(g_free) - gref) / gref
         if dev > gates.max_gravity_deviation:
             fails.append((Status.GRAVITY_MISMATCH, f"unconstrained |g0| = {np.linalg.norm(g_free):.4g} m/s^2 "
-                          f"deviates {100 * dev:.3g} % from {gref:g} (allowed {100 * gates.max_gravity_deviation:.3g} %)"))
+                          f"deviates {100 * dev:.3g} % from {gref:g} "
+                          f"(allowed {100 * gates.max_gravity_deviation:.3g} %)"))
     if not fails:
         return Status.OK, ""
     return fails[0][0], "; ".join(r for _, r in fails)

@@ -27,8 +27,8 @@ import scipy.sparse.linalg as spla
 
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
-from .common import (Prepared, assemble, bias_basis, camera_positions, check_common_args, gravity_hint, make_kinematics, parallax_deg, prepare,
-                     rotation_diagnostics, segment_sum)
+from .common import (Prepared, assemble, bias_basis, camera_positions, check_common_args, gravity_hint,
+                     make_kinematics, parallax_deg, prepare, rotation_diagnostics, segment_sum)
 from .gates import QualityGates
 from .gravity import QuadraticSolution, solve_reduced
 from .outliers import solve_with_outliers

@@ -54,7 +54,7 @@ caller's observations:
 On a clean window the cost is one solve plus one scoring pass; with p2o the
 first scoring uses the solver's own point-to-ray residuals and depths
 (``atan2(|r|, depth)`` is the angular error of step 3), so a clean window
-costs one solve and a few vector operations (measured ratio in README
+costs one solve and a few vector operations (measured ratio in docs/robustness.md
 "Robustness").
 """
 

@@ -374,7 +374,8 @@ def report_accuracy(cfg, rows: list[dict], folder: Path, *, name: str, title: st
     n_win = max((o["windows"] for o in summary), default=0)
     sub = (f"{cfg.windows.n_frames} {'stereo' if cfg.rig.stereo else 'mono'} "
            f"{'rolling' if cfg.rig.row_time > 0 else 'global'}-shutter frames, "
-           + (f"N_f = {cfg.windows.stride}" if isinstance(cfg, NoiseSweepConfig) else f"sigma_u = {cfg.noise.sigma_px:g} px")
+           + (f"N_f = {cfg.windows.stride}" if isinstance(cfg, NoiseSweepConfig)
+              else f"sigma_u = {cfg.noise.sigma_px:g} px")
            + f", {n_win} windows x {cfg.windows.realisations} realisations, IMU {cfg.imu.rate:g} Hz"
            + (f", acc. bias {list(cfg.imu.acc_bias)} m/s^2" if any(cfg.imu.acc_bias) else ""))
     files.append(plot_accuracy(summary, folder / f"{name}.png", x=cfg.x_column, x_label=cfg.x_label,

@@ -98,7 +98,8 @@ def _range_rows(folder: Path) -> list[str]:
             v = [float(r[f"{m}_ratio"]) for r in sel]
             cells.append(f"{min(v):.2f} - {max(v):.2f}")
         t = [float(r["integration_time"]) for r in sel]
-        lines.append(f"| {'on' if c == 'True' else 'off'} | {min(t):.2f} - {max(t):.2f} s | " + " | ".join(cells) + " |")
+        lines.append(f"| {'on' if c == 'True' else 'off'} | {min(t):.2f} - {max(t):.2f} s | "
+                     + " | ".join(cells) + " |")
     return lines
 
 
@@ -150,13 +151,15 @@ def headline_markdown(runs: Path, sigma: float = 0.3, labels=None) -> str:
                        f"{r['v_err_pct_to_p2o_closed_form']} / {r['v_err_pct_to_floor']} | "
                        f"{r['g_err_deg_to_p2o_closed_form']} / {r['g_err_deg_to_floor']} | "
                        f"{r['p_err_pct_to_p2o_closed_form']} / {r['p_err_pct_to_floor']} | "
-                       f"{_f(r['v_err_pct_floor'], 3)} / {_f(r['g_err_deg_floor'], 3)} / {_f(r['p_err_pct_floor'], 3)} | "
+                       f"{_f(r['v_err_pct_floor'], 3)} / {_f(r['g_err_deg_floor'], 3)} / "
+                       f"{_f(r['p_err_pct_floor'], 3)} | "
                        f"{_f(r['median_iterations'], 0)} | {_f(r['ms_per_iteration'], 2)} |")
         out.append("")
     done = [l for l in labels if (runs / l / "meta.json").is_file()]
     if done:
         out += ["Run times (meta.json):", "",
-                "| run | tasks | rows | wall time | jobs | load average at start / end (1 min) |", "|---|---|---|---|---|---|"]
+                "| run | tasks | rows | wall time | jobs | load average at start / end (1 min) |",
+                "|---|---|---|---|---|---|"]
         for l in done:
             m = _meta(runs / l)
             runs_with_work = [h for h in [*m.get("history", []), m] if h.get("tasks_computed")]

@@ -9,7 +9,8 @@ from .trajectory import (Sinusoids, Trajectory, constant_velocity_trajectory, pl
                          pure_rotation_trajectory, static_trajectory, walking_trajectory)
 
 __all__ = ["CONTAMINATION_MODES", "corrupt_tracks", "ImuNoise", "SimSequence", "SimWindow", "WindowTruth", "distort",
-           "make_rig", "project_points", "sample_imu", "simulate_window", "Sinusoids", "Trajectory", "constant_velocity_trajectory",
+           "make_rig", "project_points", "sample_imu", "simulate_window", "Sinusoids", "Trajectory",
+           "constant_velocity_trajectory",
            "planar_translation_trajectory", "pure_rotation_trajectory", "static_trajectory",
            "walking_trajectory", "EurocTrackWindow", "EurocWindowTruth", "euroc_frame_times", "euroc_stream",
            "euroc_window"]

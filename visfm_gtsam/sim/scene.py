@@ -296,7 +296,8 @@ def simulate_window(traj: Trajectory, rig: Rig, frame_times, *, rng: np.random.G
     sel = np.searchsorted(pids, seen)
     truth = WindowTruth(
         t0=t0, R_w_rcs=R0, p_w_rcs=p0, v0=R0.T @ traj.velocity(t0)[0], g0=R0.T @ traj.g_world,
-        acc_bias=np.asarray(acc_bias, dtype=float), gyro_bias=np.asarray(gyro_bias, dtype=float), point_ids=seen, points=(P_w[sel] - p0) @ R0,
+        acc_bias=np.asarray(acc_bias, dtype=float), gyro_bias=np.asarray(gyro_bias, dtype=float), point_ids=seen,
+        points=(P_w[sel] - p0) @ R0,
         points_w=P_w[sel], frame_times=ft, depth_ref=depth[sel])
     return SimWindow(window, truth, traj)
 
