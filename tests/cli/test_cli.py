@@ -64,7 +64,13 @@ def test_vio_outputs_tum_csv_and_plots(tmp_path, capsys):
     for name in ("traj.csv", "traj_online.txt", "traj_topdown.png", "traj_velocity_bias.png"):
         assert (out.parent / name).stat().st_size > 0
     header = (out.parent / "traj.csv").read_text().splitlines()[0].split(",")
-    assert header[:5] == ["t_abs", "t", "px", "py", "pz"] and "update_ms" in header
+    assert header[:4] == ["t", "online_px", "online_py", "online_pz"] and "smoothed_px" in header
+    assert "update_ms" in header
+    rows = (out.parent / "traj.csv").read_text().splitlines()[1:]
+    t_csv = np.array([float(r.split(",")[0]) for r in rows])
+    assert np.allclose(t_csv, read_tum(out.parent / "traj_online.txt").t)  # one time base: the dataset clock
+    assert out.read_text().startswith("# visfm vio: smoothed estimate")
+    assert (out.parent / "traj_online.txt").read_text().startswith("# visfm vio: online estimate")
 
 
 def test_console_script_runs_and_help():

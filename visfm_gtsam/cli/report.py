@@ -15,54 +15,66 @@ from ..vio.policy import VioRun
 
 __all__ = ["write_run", "summary_lines", "CSV_COLUMNS"]
 
-CSV_COLUMNS = ("t_abs", "t", "px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "baz", "bgx", "bgy", "bgz",
-               "update_ms", "keyframe")
+_STATE = ("px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "baz", "bgx", "bgy", "bgz")
+
+#: ``<stem>.csv``: t on the dataset's clock (as the TUM files), the online estimate (known when the
+#: frame arrived), the smoothed estimate (final, after the whole run; empty cells without one), the
+#: smoother's update time and whether the frame became a keyframe.
+CSV_COLUMNS = ("t", *(f"online_{c}" for c in _STATE), *(f"smoothed_{c}" for c in _STATE), "update_ms", "keyframe")
+
+_SMOOTHED = ("visfm vio: smoothed estimate (the smoother's final estimate at every processed frame)\n"
+             "IMU pose in the world (z up), TUM: t tx ty tz qx qy qz qw; t on the dataset's clock, s")
+_ONLINE = ("visfm vio: online estimate (what the smoother knew when each frame arrived)\n"
+           "IMU pose in the world (z up), TUM: t tx ty tz qx qy qz qw; t on the dataset's clock, s")
 
 
 def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict:
-    """Write the outputs of a run; returns their paths.
+    """Write the outputs of a run; returns their paths.  Every time is on the dataset's clock.
 
-    * ``out`` (TUM, dataset clock): the smoother's final estimate at every
+    * ``out`` (TUM): the smoothed estimate -- the smoother's final estimate at every
       processed frame (:func:`visfm_gtsam.vio.interpolate.final_estimate`);
-    * ``<stem>_online.txt`` (TUM): what the smoother knew when each frame arrived;
-    * ``<stem>.csv``: the online per-frame estimate with velocity, biases and
-      update time (columns :data:`CSV_COLUMNS`);
-    * ``<stem>_topdown.png``, ``<stem>_velocity_bias.png``.
+    * ``<stem>_online.txt`` (TUM): the online estimate, what the smoother knew when each
+      frame arrived;
+    * ``<stem>.csv``: both estimates per frame with velocity and biases, update time and
+      keyframe flag (columns :data:`CSV_COLUMNS`);
+    * ``<stem>_topdown.png`` (both estimates), ``<stem>_velocity_bias.png`` (smoothed).
+    Each TUM file starts with ``#`` lines saying which estimate it holds.
     """
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     est = run.estimates
     paths = {"tum": out, "tum_online": Path(f"{out.with_suffix('')}_online.txt"), "csv": out.with_suffix(".csv")}
     if not est:
-        out.write_text("")
-        paths["tum_online"].write_text("")
+        write_tum(out, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)), comment=_SMOOTHED)
+        write_tum(paths["tum_online"], np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)), comment=_ONLINE)
         with open(paths["csv"], "w", newline="") as fh:
             csv.writer(fh).writerow(CSV_COLUMNS)
         return paths
-    t = np.array([e.t for e in est])
-    p = np.array([e.p_w for e in est])
-    v = np.array([e.v_w for e in est])
-    R = np.array([e.R_wb for e in est])
-    ba = np.array([e.acc_bias for e in est])
-    bg = np.array([e.gyro_bias for e in est])
-    write_tum(paths["tum_online"], t + t0_abs, p, R)
+    on = run.online
+    write_tum(paths["tum_online"], on.t + t0_abs, on.p_w, on.R_wb, comment=_ONLINE)
     sm = run.smoothed
     if sm is not None:
-        write_tum(out, sm.t + t0_abs, sm.p_w, sm.R_wb)
+        write_tum(out, sm.t + t0_abs, sm.p_w, sm.R_wb, comment=_SMOOTHED)
     else:
-        write_tum(out, t + t0_abs, p, R)
+        write_tum(out, on.t + t0_abs, on.p_w, on.R_wb,
+                  comment=_SMOOTHED.replace("smoothed estimate", "smoothed estimate unavailable: online estimate"))
+
+    def cells(traj, i):
+        if traj is None:
+            return [""] * len(_STATE)
+        return [repr(float(x)) for x in (*traj.p_w[i], *traj.v_w[i], *traj.acc_bias[i], *traj.gyro_bias[i])]
+
     with open(paths["csv"], "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(CSV_COLUMNS)
         for i, e in enumerate(est):
-            w.writerow([repr(float(t[i] + t0_abs)), repr(float(t[i]))] + [repr(float(x)) for x in p[i]]
-                       + [repr(float(x)) for x in v[i]] + [repr(float(x)) for x in ba[i]]
-                       + [repr(float(x)) for x in bg[i]] + [f"{e.update_time * 1e3:.4f}", int(e.keyframe)])
+            w.writerow([repr(float(on.t[i] + t0_abs))] + cells(on, i) + cells(sm, i)
+                       + [f"{e.update_time * 1e3:.4f}", int(e.keyframe)])
     if plots:
         if sm is not None:
-            paths.update(_plots(out, t, sm.p_w, sm.v_w, sm.acc_bias, sm.gyro_bias, run, p))
+            paths.update(_plots(out, on.t, sm.p_w, sm.v_w, sm.acc_bias, sm.gyro_bias, run, on.p_w))
         else:
-            paths.update(_plots(out, t, p, v, ba, bg, run, None))
+            paths.update(_plots(out, on.t, on.p_w, on.v_w, on.acc_bias, on.gyro_bias, run, None))
     return paths
 
 
@@ -96,6 +108,7 @@ def _plots(out: Path, t, p, v, ba, bg, run: VioRun, p_online) -> dict:
         axs[0].plot(t, v[:, i], lw=1, label=f"v{lab}")
         axs[1].plot(t, ba[:, i], lw=1, label=f"b_a{lab}")
         axs[2].plot(t, bg[:, i], lw=1, label=f"b_g{lab}")
+    axs[0].set_title("smoothed estimate (final)" if p_online is not None else "online estimate", fontsize=9)
     axs[0].set_ylabel("velocity [m/s]")
     axs[1].set_ylabel("acc bias [m/s^2]")
     axs[2].set_ylabel("gyro bias [rad/s]")

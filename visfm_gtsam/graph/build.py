@@ -53,7 +53,7 @@ from .._checks import check_bool, check_int, describe, finite_scalar, float_arra
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..lie import so3_exp
-from ..types import ClosedFormResult, Window
+from ..types import ClosedFormResult, ImuData, Window
 
 __all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
            "preintegrate", "make_preintegration_params", "check_bool", "check_landmark_ids"]
@@ -194,7 +194,31 @@ def make_preintegration_params(noise: ImuNoiseModel, gravity: float) -> gtsam.Pr
 
 def preintegrate(imu, t_a: float, t_b: float, params, bias: gtsam.imuBias.ConstantBias,
                  pim: gtsam.PreintegratedCombinedMeasurements | None = None):
-    """Preintegrate [t_a, t_b] with second-order-consistent samples (module doc)."""
+    """IMU preintegration over [t_a, t_b] with the closed form's second-order samples.
+
+    imu: :class:`ImuData` covering [t_a, t_b] (s, the window's clock); params: a
+    ``gtsam.PreintegrationCombinedParams`` (e.g. ``HandOff.params``); bias: the
+    ``gtsam.imuBias.ConstantBias`` to integrate at (e.g. ``HandOff.bias``); pim: an
+    existing ``PreintegratedCombinedMeasurements`` to extend (default: a new one).
+    Midpoint rotation and linearly interpolated samples are fed to gtsam (module
+    doc), so the factor agrees with the closed form's kinematics.  Returns the
+    ``PreintegratedCombinedMeasurements``; caller mistakes raise InputError.
+    """
+    if not isinstance(imu, ImuData):
+        raise InputError("imu", "an ImuData", describe(imu))
+    t_a = finite_scalar("t_a", t_a)
+    t_b = finite_scalar("t_b", t_b)
+    if t_b <= t_a:
+        raise InputError("t_b", f"a time after t_a = {t_a!r}", repr(t_b))
+    if t_a < imu.t[0] - 1e-9 or t_b > imu.t[-1] + 1e-9:
+        raise InputError("t_b" if t_b > imu.t[-1] else "t_a", f"times inside the IMU samples "
+                         f"[{float(imu.t[0])!r}, {float(imu.t[-1])!r}]", f"[{t_a!r}, {t_b!r}]")
+    if not isinstance(params, gtsam.PreintegrationCombinedParams):
+        raise InputError("params", "a gtsam.PreintegrationCombinedParams (e.g. HandOff.params)", describe(params))
+    if not isinstance(bias, gtsam.imuBias.ConstantBias):
+        raise InputError("bias", "a gtsam.imuBias.ConstantBias (e.g. HandOff.bias)", describe(bias))
+    if pim is not None and not isinstance(pim, gtsam.PreintegratedCombinedMeasurements):
+        raise InputError("pim", "None or a gtsam.PreintegratedCombinedMeasurements", describe(pim))
     if pim is None:
         pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
     kin = ImuKinematics(imu, t_a, t_b)
@@ -281,7 +305,19 @@ def _check_seed(window: Window, seed: ClosedFormResult) -> dict:
 
 
 def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = GraphConfig()) -> WindowGraph:
-    """Factor graph and initial values for ``window`` seeded by ``seed`` (see module doc)."""
+    """Factor graph and initial values for ``window`` seeded by the closed form ``seed``.
+
+    Keys (``gtsam.symbol_shorthand``): X(k) Pose3 of the IMU in the world W, V(k) its velocity in W,
+    B(k) the bias (gtsam sign), one k per distinct frame time of the window (k = 0 at t0); L(j) the
+    landmark of point id j, in W.  W is gravity-aligned (z up, ``g_W = [0, 0, -|g0|]``) with the
+    origin and yaw of the RCS (``WindowGraph.R_w_rcs`` rotates RCS vectors into W).  Factors: a
+    ``CombinedImuFactor`` per consecutive keyframe pair (second-order feed, :func:`preintegrate`),
+    a projection factor per kept observation (normalized coordinates, sigma ``pixel_sigma`` / f,
+    Cauchy loss unless ``cauchy_k`` is None; rolling-shutter rows through ``body_P_sensor``), bias
+    priors, and the gauge prior on X(0) (position and yaw fixed, roll/pitch left to the data).
+    Observations are kept by ``config``'s filters (track length, parallax, positive seed depths,
+    ``include`` / the seed's inliers).  See the module doc for the details.
+    """
     if not isinstance(window, Window):
         raise InputError("window", "a Window", type(window).__name__)
     if not isinstance(seed, ClosedFormResult):

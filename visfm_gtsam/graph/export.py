@@ -31,6 +31,24 @@ __all__ = ["HandOff", "export_for_smoother"]
 
 @dataclass(frozen=True, eq=False)
 class HandOff:
+    """A refined window, ready for your own smoother.
+
+    Frames and keys: W is the gravity-aligned world of the window graph (z up, ``g_W = [0, 0,
+    -|g|]``, origin and yaw of the RCS = the IMU frame at the window's t0); X(i) is the Pose3 of
+    the IMU in W, V(i) its velocity in W (m/s), B(i) its ``imuBias.ConstantBias`` (gtsam sign),
+    L(j) the landmark of point id j in W (m); i = 0 .. index, one per keyframe of the window.
+
+    graph, values: the whole refined window graph and its optimum (keys above).
+    priors, initial: ``PriorFactorPose3`` / ``PriorFactorVector`` / ``PriorFactorConstantBias`` on
+    X(index), V(index), B(index) with their marginal covariances (inflated and floored as
+    requested), and their values -- to start a fresh smoother from the newest keyframe.
+    index: the newest keyframe's index k.  time: its time, s (the window's clock, e.g. the
+    recording's seconds from the data start).  navstate, bias: its state, to start a
+    ``PreintegratedCombinedMeasurements`` at ``time`` (see :func:`.build.preintegrate`).
+    params: the preintegration parameters of the window graph (noise model, gravity).
+    R_w_rcs (3, 3): rotation from the RCS into W (``v_W = R_w_rcs @ v_rcs``).
+    """
+
     graph: gtsam.NonlinearFactorGraph
     values: gtsam.Values
     priors: gtsam.NonlinearFactorGraph

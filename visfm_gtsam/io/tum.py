@@ -73,12 +73,14 @@ def _rotations_to_quats(R_or_q, n: int) -> np.ndarray:
     return q
 
 
-def write_tum(path, t, p, R_or_q) -> Path:
+def write_tum(path, t, p, R_or_q, comment: str | None = None) -> Path:
     """Write a TUM trajectory file; returns the path.
 
     t (n,) s, strictly increasing; p (n, 3) m, IMU position in the world;
     R_or_q: (n, 3, 3) rotations R_w or (n, 4) unit quaternions [w, x, y, z].
-    Every number is written at full precision (round trip exact).
+    comment: text written first as ``# ...`` lines (what the estimate is; TUM
+    readers such as evo skip them).  Every number is written at full precision
+    (round trip exact).
     """
     path = as_path(path)
     sizes: dict = {}
@@ -91,6 +93,8 @@ def write_tum(path, t, p, R_or_q) -> Path:
     q = _rotations_to_quats(R_or_q, t.shape[0])
     rows = np.column_stack([t, p, q[:, 1:4], q[:, 0]]) if t.shape[0] else np.zeros((0, 8))
     text = "".join(" ".join(repr(float(x)) for x in r) + "\n" for r in rows)
+    if comment:
+        text = "".join(f"# {line}\n" for line in str(comment).splitlines()) + text
     try:
         if path.suffix == ".gz":
             with gzip.open(path, "wt", encoding="utf-8") as fh:
