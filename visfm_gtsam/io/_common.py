@@ -196,6 +196,10 @@ class Table:
     def __len__(self) -> int:
         return len(self.rows)
 
+    def has(self, name: str) -> bool:
+        """Whether the header has column ``name`` (compared by :func:`norm_name`)."""
+        return norm_name(name) in self._keys
+
     def index(self, names: Sequence[str]) -> list:
         """Column indices of ``names`` (compared by :func:`norm_name`); raises listing the missing ones."""
         idx, missing = [], []

@@ -15,6 +15,14 @@ camera, in one CSV with the header
 
 Times are the ``t_rel`` column: seconds from the start of the data (t = 0 at
 the first row); ``t0_abs + t`` is the dataset clock.
+
+The same format carries the tracks of the package's front end
+(:func:`write_eqvio`, ``visfm track``), extended where the original has no
+room for it: an optional ``cam`` column (camera index, default 0), an optional
+``t_obs`` column (each observation's exposure time for a rolling shutter;
+default the frame time ``t_rel``), and per-camera meta keys for cameras
+c >= 1 written ``cam<c>.<key>`` (``cam1.camera_fx``, ``cam1.T_ci_tx``, ...),
+with ``n_cameras`` and ``camera_row_time`` (``cam<c>.camera_row_time``).
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ import numpy as np
 from ..types import MAX_NORMALIZED_COORD, Camera, ImuData, Observations, Rig
 from ._common import as_path, check_imu, check_increasing, data_error, find_file, parse_table
 
-__all__ = ["EqvioData", "read_eqvio", "default_eqvio_path", "EQVIO_FILENAME"]
+__all__ = ["EqvioData", "read_eqvio", "write_eqvio", "default_eqvio_path", "EQVIO_FILENAME"]
 
 EQVIO_FILENAME = "eqvio_processed_30s.csv"
 
@@ -46,9 +54,10 @@ _META_EXTRINSIC = ("T_ci_tx", "T_ci_ty", "T_ci_tz", "T_ci_qw", "T_ci_qx", "T_ci_
 class EqvioData:
     """Contents of a processed EqVIO file.
 
-    imu: 200 Hz samples, t in s from the data start.  obs: camera 0
-    observations, t = frame_t = frame time (s, same clock), xy undistorted
-    normalized coordinates, point_id = landmark id.  frame_index (N,): the
+    imu: 200 Hz samples, t in s from the data start.  obs: the
+    observations, frame_t = frame time (s, same clock), t = exposure time
+    (the frame time unless the file has ``t_obs``), cam (0 unless the file
+    has ``cam``), xy undistorted normalized coordinates, point_id = landmark id.  frame_index (N,): the
     ``frame_idx`` of each observation; frame_times (F,): times of the frames
     that have observations, in frame-index order, s.  rig: one pinhole camera (K from the
     meta rows, no distortion because the coordinates are already undistorted,
@@ -103,10 +112,39 @@ def _meta_float(path, meta: dict, key: str, lines: dict) -> float:
     return v
 
 
-def _meta_size(path, meta: dict, lines: dict) -> tuple:
+def _meta_camera(path, meta: dict, lines: dict, prefix: str) -> Camera:
+    """The camera whose meta keys start with ``prefix`` ("" for camera 0, "cam1." ...)."""
+    fx, fy, cx, cy = (_meta_float(path, meta, prefix + k, lines) for k in _META_INTRINSICS)
+    if fx <= 0 or fy <= 0:
+        raise data_error(path, f"meta '{prefix}camera_fx'/'{prefix}camera_fy'", "positive focal lengths (pixels)",
+                         f"{fx}, {fy}")
+    tx, ty, tz, qw, qx, qy, qz = (_meta_float(path, meta, prefix + k, lines) for k in _META_EXTRINSIC)
+    q = np.array([qw, qx, qy, qz])
+    qn = float(np.linalg.norm(q))
+    if abs(qn - 1.0) > 1e-3:
+        raise data_error(path, f"meta '{prefix}T_ci_q*'", "a unit quaternion (|q| = 1 within 1e-3)",
+                         f"|q| = {qn:.6g}")
+    from ..lie import quat_to_rot
+
+    T = np.eye(4)
+    T[:3, :3] = quat_to_rot(q / qn)[0]
+    T[:3, 3] = (tx, ty, tz)
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    width, height = _meta_size(path, meta, lines, prefix)
+    row_time = 0.0
+    if prefix + "camera_row_time" in meta:
+        row_time = _meta_float(path, meta, prefix + "camera_row_time", lines)
+        if row_time < 0:
+            raise data_error(path, f"meta '{prefix}camera_row_time'", "a non-negative readout time per row (s)",
+                             f"{row_time!r}")
+    return Camera(T, K=K, dist=None, width=width, height=height, row_time=row_time)
+
+
+def _meta_size(path, meta: dict, lines: dict, prefix: str = "") -> tuple:
     out = []
     for keys, default in ((("camera_width", "image_width", "width"), DEFAULT_SIZE[0]),
                           (("camera_height", "image_height", "height"), DEFAULT_SIZE[1])):
+        keys = tuple(prefix + k for k in keys)
         key = next((k for k in keys if k in meta), None)
         if key is None:
             out.append(default)
@@ -187,6 +225,9 @@ def read_eqvio(path=None, *, max_imu_gap: float | None = None) -> EqvioData:
         raise data_error(path, "column 'frame_idx'", "a non-negative frame index",
                          f"{frame[i]} at line {vis_lines[i]}")
     t_obs = fv[:, 0]
+    cam = table.ints("cam", select=vis_rows, what="an integer camera index") if table.has("cam") \
+        else np.zeros(t_obs.shape[0], dtype=np.int64)
+    t_exp = table.floats(("t_obs",), select=vis_rows)[:, 0] if table.has("t_obs") else t_obs
     big = np.abs(fv[:, 1:3]).max(axis=1) > MAX_NORMALIZED_COORD
     if np.any(big):
         i = int(np.argmax(big))
@@ -207,31 +248,31 @@ def read_eqvio(path=None, *, max_imu_gap: float | None = None) -> EqvioData:
         raise data_error(path, "column 't_rel'", f"one time per frame (frame {int(present_idx[c])}: {float(ft[c])!r} "
                          f"at line {vis_lines[first[c]]})", f"{float(t_obs[i])!r} at line {vis_lines[i]}")
     check_increasing(path, "t_rel", ft, vis_lines[first])
-    o2 = np.lexsort((lid, frame))
-    same = (np.diff(frame[o2]) == 0) & (np.diff(lid[o2]) == 0)
+    o2 = np.lexsort((lid, cam, frame))
+    same = (np.diff(frame[o2]) == 0) & (np.diff(cam[o2]) == 0) & (np.diff(lid[o2]) == 0)
     if np.any(same):
         a, b = sorted(o2[[int(np.argmax(same)), int(np.argmax(same)) + 1]])
-        raise data_error(path, "column 'landmark_id'", "each landmark at most once per frame",
+        raise data_error(path, "column 'landmark_id'", "each landmark at most once per frame and camera",
                          f"landmark {lid[a]} twice in frame {frame[a]} (lines {vis_lines[a]} and {vis_lines[b]})")
-    obs = Observations(t_obs, np.zeros(t_obs.shape[0], dtype=np.int64), lid, fv[:, 1:3], t_obs)
+    early = t_exp < t_obs - 1e-12
+    if np.any(early):
+        i = int(np.argmax(early))
+        raise data_error(path, "column 't_obs'", "exposure times at or after the frame time t_rel",
+                         f"{float(t_exp[i])!r} < {float(t_obs[i])!r} at line {vis_lines[i]}")
 
-    # camera from the meta rows
-    fx, fy, cx, cy = (_meta_float(path, meta, k, meta_lines) for k in _META_INTRINSICS)
-    if fx <= 0 or fy <= 0:
-        raise data_error(path, "meta 'camera_fx'/'camera_fy'", "positive focal lengths (pixels)", f"{fx}, {fy}")
-    tx, ty, tz, qw, qx, qy, qz = (_meta_float(path, meta, k, meta_lines) for k in _META_EXTRINSIC)
-    q = np.array([qw, qx, qy, qz])
-    qn = float(np.linalg.norm(q))
-    if abs(qn - 1.0) > 1e-3:
-        raise data_error(path, "meta 'T_ci_q*'", "a unit quaternion (|q| = 1 within 1e-3)", f"|q| = {qn:.6g}")
-    from ..lie import quat_to_rot
-
-    T = np.eye(4)
-    T[:3, :3] = quat_to_rot(q / qn)[0]
-    T[:3, 3] = (tx, ty, tz)
-    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    width, height = _meta_size(path, meta, meta_lines)
-    rig = Rig((Camera(T, K=K, dist=None, width=width, height=height),))
+    # cameras from the meta rows
+    n_cam = 1
+    if "n_cameras" in meta:
+        v = _meta_float(path, meta, "n_cameras", meta_lines)
+        if v < 1 or v != int(v):
+            raise data_error(path, "meta 'n_cameras'", "a positive integer", f"{meta['n_cameras']!r}")
+        n_cam = int(v)
+    if np.any(cam < 0) or np.any(cam >= n_cam):
+        i = int(np.argmax((cam < 0) | (cam >= n_cam)))
+        raise data_error(path, "column 'cam'", f"a camera index in [0, {n_cam - 1}] (meta n_cameras = {n_cam})",
+                         f"{cam[i]} at line {vis_lines[i]}")
+    rig = Rig(tuple(_meta_camera(path, meta, meta_lines, "" if c == 0 else f"cam{c}.") for c in range(n_cam)))
+    obs = Observations(t_exp, cam, lid, fv[:, 1:3], t_obs)
 
     if "t0_abs" in meta:
         t0_abs = _meta_float(path, meta, "t0_abs", meta_lines)
@@ -244,3 +285,93 @@ def read_eqvio(path=None, *, max_imu_gap: float | None = None) -> EqvioData:
     frame.setflags(write=False)
     return EqvioData(imu=imu, obs=obs, rig=rig, frame_index=frame, frame_times=frame_times, t0_abs=t0_abs,
                      meta=_pytypes.MappingProxyType(meta), path=path)
+
+
+def write_eqvio(path, *, imu: ImuData, rig: Rig, frames, t0_abs: float = 0.0, meta: dict | None = None) -> Path:
+    """Write IMU samples and feature tracks as a processed EqVIO CSV (readable by :func:`read_eqvio`).
+
+    imu: samples (t s from the data start); rig: the cameras (K, T_imu_cam, size, row_time; the
+    coordinates written are already undistorted, so no distortion is stored); frames: iterable of
+    :class:`visfm_gtsam.types.Frame` in time order (t, cam, point_id, xy undistorted normalized,
+    t_obs); t0_abs: dataset clock of t = 0, s; meta: extra key/value pairs (strings).  Columns
+    ``cam`` and ``t_obs`` are written (see the module doc).  ``.csv.gz`` is gzip-compressed.
+    Numbers at full precision (round trip exact).  Returns the path.
+    """
+    import gzip
+
+    from ..lie import rot_to_quat
+    from ..types import Frame
+
+    path = as_path(path)
+    if not isinstance(imu, ImuData):
+        from .._checks import describe
+        from ..errors import InputError
+
+        raise InputError("imu", "an ImuData", describe(imu))
+    if not isinstance(rig, Rig):
+        from .._checks import describe
+        from ..errors import InputError
+
+        raise InputError("rig", "a Rig", describe(rig))
+    header = ("row_type,t_abs,t_rel,seq,frame_idx,landmark_id,gx,gy,gz,ax,ay,az,bgx,bgy,bgz,bax,bay,baz,"
+              "u_norm,v_norm,key,value,cam,t_obs")
+    n_col = header.count(",") + 1
+
+    def row(**cells):
+        out = [""] * n_col
+        for k, v in cells.items():
+            out[_W_INDEX[k]] = v
+        return ",".join(out)
+
+    lines = [header]
+    kv = {"measurement_space": "normalized", "t0_abs": repr(float(t0_abs)), "n_cameras": str(len(rig))}
+    for c, camera in enumerate(rig.cameras):
+        pre = "" if c == 0 else f"cam{c}."
+        if camera.K is None:
+            from ..errors import InputError
+
+            raise InputError(f"rig.cameras[{c}].K", "intrinsics (the file stores fx, fy, cx, cy)", "None")
+        q = rot_to_quat(camera.R_imu_cam)
+        vals = dict(camera_fx=camera.K[0, 0], camera_fy=camera.K[1, 1], camera_cx=camera.K[0, 2],
+                    camera_cy=camera.K[1, 2], T_ci_tx=camera.p_imu_cam[0], T_ci_ty=camera.p_imu_cam[1],
+                    T_ci_tz=camera.p_imu_cam[2], T_ci_qw=q[0], T_ci_qx=q[1], T_ci_qy=q[2], T_ci_qz=q[3],
+                    camera_row_time=camera.row_time)
+        if camera.width is not None:
+            vals["camera_width"] = camera.width
+            vals["camera_height"] = camera.height
+        for k, v in vals.items():
+            kv[pre + k] = repr(float(v)) if not isinstance(v, int) else str(v)
+    kv.update({str(k): str(v) for k, v in (meta or {}).items()})
+    for k, v in kv.items():
+        lines.append(row(row_type="meta", key=k, value=v))
+    t_imu = imu.t
+    for i in range(t_imu.shape[0]):
+        g, a = imu.gyro[i], imu.acc[i]
+        lines.append(row(row_type="imu", t_abs=repr(float(t_imu[i] + t0_abs)), t_rel=repr(float(t_imu[i])),
+                         gx=repr(float(g[0])), gy=repr(float(g[1])), gz=repr(float(g[2])), ax=repr(float(a[0])),
+                         ay=repr(float(a[1])), az=repr(float(a[2]))))
+    for k, f in enumerate(frames):
+        if not isinstance(f, Frame):
+            from .._checks import describe
+            from ..errors import InputError
+
+            raise InputError("frames", "Frame objects", describe(f))
+        ta = repr(float(f.t + t0_abs))
+        tr = repr(float(f.t))
+        for n in range(len(f)):
+            lines.append(row(row_type="vision_feature", t_abs=ta, t_rel=tr, frame_idx=str(k),
+                             landmark_id=str(int(f.point_id[n])), u_norm=repr(float(f.xy[n, 0])),
+                             v_norm=repr(float(f.xy[n, 1])), cam=str(int(f.cam[n])),
+                             t_obs=repr(float(f.t_obs[n]))))
+    text = "\n".join(lines) + "\n"
+    if path.suffix == ".gz":
+        with gzip.open(path, "wt", encoding="utf-8") as fh:
+            fh.write(text)
+    else:
+        path.write_text(text, encoding="utf-8")
+    return path
+
+
+_W_INDEX = {k: i for i, k in enumerate(
+    "row_type,t_abs,t_rel,seq,frame_idx,landmark_id,gx,gy,gz,ax,ay,az,bgx,bgy,bgz,bax,bay,baz,u_norm,v_norm,key,value,"
+    "cam,t_obs".split(","))}
