@@ -6,7 +6,7 @@ policy:
   solver: p2o
   estimate_gyro_bias: true
   acc_bias: false
-  gates: {min_frames: null, min_points: 5, min_acc_excitation: 0.25, min_rotation_deg: 5.0, min_rotation_axes_deg: 1.0,
+  gates: {min_frames: null, min_points: 5, min_acc_excitation: 0.1, min_rotation_deg: 5.0, min_rotation_axes_deg: 1.0,
     min_parallax_deg: 0.5, max_cond: 5000.0, min_cheirality: 0.95, max_gravity_deviation: 0.1, max_cond_biased: 10000000.0,
     max_acc_bias: 1.0, static_max_rotation_deg: 1.0}
   refine:
@@ -27,12 +27,12 @@ policy:
       min_parallax_deg: 1.0
       default_focal: 460.0
       include: null
-    max_iterations: 20
+    max_iterations: 50
     relative_tol: 1.0e-06
     absolute_tol: 1.0e-06
     lambda_initial: 1.0e-05
     compute_marginals: true
-    state_tol: 0.001
+    state_tol: 0.0001
   static_init: true
   static_window: 0.5
   static_acc_std: 0.08

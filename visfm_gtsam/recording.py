@@ -1,18 +1,21 @@
-"""One interface over the supported datasets: a :class:`Recording`.
+"""One interface over the supported data sources: a :class:`Recording`.
 
-``load_recording(path)`` accepts
+``load_recording(path, ...)`` accepts
 
 * nothing: the embedded EqVIO file of the gtsam wheel (EuRoC V1_01_easy, first 30 s);
-* a processed EqVIO CSV (``.csv`` or ``.csv.gz``);
-* an EuRoC ASL folder (``mav0/imu0``, ``mav0/cam*/sensor.yaml``, optional
-  ground truth).  That layout carries images, not feature tracks; this package
-  has no image front end, so tracks are synthesised from the ground truth
-  through the folder's real stereo calibration (distortion included, seeded,
-  ``euroc_pixel_sigma`` px of noise) over the *real* IMU.  A folder without
-  ground truth is therefore refused with an explanation.
+* a processed EqVIO CSV (``.csv`` or ``.csv.gz``), also what ``visfm track`` writes;
+* an EuRoC ASL folder (``mav0/imu0``, ``mav0/cam*/sensor.yaml``): with images
+  (``cam*/data/*.png``) the image front end (:mod:`visfm_gtsam.frontend`) makes the
+  tracks, images decoded one frame at a time; tracks synthesised from the
+  folder's ground truth (through its real calibration, over its real IMU) only
+  when asked for with ``tracks="groundtruth"``;
+* a ROS1 ``.bag`` file or a ROS2 bag folder, with a Kalibr camchain
+  (``calib=``, and optionally ``imu_calib=``): the front end on its images.
 
-Times are seconds from the start of the data; ``t0_abs`` converts to the
-dataset's own clock.
+``calib`` (a Kalibr ``camchain-imucam.yaml``) also replaces an ASL folder's own
+calibration.  Times are seconds from the start of the data (the first IMU
+sample); ``t0_abs`` converts to the dataset's own clock.  ``Recording.tracks``
+says where the tracks came from: "file", "frontend" or "groundtruth".
 """
 
 from __future__ import annotations
@@ -22,18 +25,31 @@ from pathlib import Path
 
 import numpy as np
 
-from ._checks import check_int, finite_scalar
+from ._checks import check_int, describe, finite_scalar
 from .errors import InputError
 from .types import ImuData, Rig, frames_from_observations
 
-__all__ = ["Recording", "load_recording"]
+__all__ = ["Recording", "load_recording", "TRACK_SOURCES", "is_rosbag"]
+
+#: ``tracks=`` of :func:`load_recording`: "auto" (the file's tracks, else the front end on the images),
+#: "frontend" (the images, required), "groundtruth" (synthesised from an ASL folder's ground truth).
+TRACK_SOURCES = ("auto", "frontend", "groundtruth")
 
 
 @dataclass(frozen=True, eq=False)
 class Recording:
-    """name: short label; imu; rig; frames: list of :class:`Frame` in time order;
-    t0_abs: dataset clock of t = 0 (s); truth: ground truth with ``at(t)`` or None;
-    source: "eqvio" or "euroc"; path: what was read."""
+    """A recording: IMU, rig and feature tracks on one clock.
+
+    name: short label; imu: samples (t s from the data start); rig: the cameras; frames: list of
+    :class:`Frame` in time order (the tracks); t0_abs: dataset clock of t = 0, s; truth: ground
+    truth with ``at(t)`` or None; source: "eqvio", "euroc" or "rosbag"; path: what was read;
+    tracks: where the tracks came from ("file", "frontend", "groundtruth"); frontend_stats:
+    the front end's :class:`FrontendStats` (None otherwise); images: the lazy image source
+    (``source[i] -> (t, [image per camera])``) when there are images, else None; imu_noise:
+    the IMU noise parameters of the data (``ImuNoiseParams``) when it states them, else None;
+    snapshot: with the front end, one frame for an overlay picture -- a dict with ``t`` (s),
+    ``image`` (camera 0, uint8) and ``trails`` ({point id: (k, 2) pixels over the last frames}).
+    """
 
     name: str
     imu: ImuData
@@ -43,6 +59,11 @@ class Recording:
     truth: object
     source: str
     path: Path
+    tracks: str = "file"
+    frontend_stats: object = None
+    images: object = None
+    imu_noise: object = None
+    snapshot: object = None
 
     @property
     def duration(self) -> float:
@@ -85,36 +106,161 @@ class Recording:
         return i
 
 
-def load_recording(path=None, *, euroc_pixel_sigma: float = 0.5, seed: int = 0) -> Recording:
-    """Read a supported dataset (see module doc) into a :class:`Recording`."""
+def is_rosbag(path) -> bool:
+    """Whether ``path`` is a ROS1 ``.bag`` file, a ROS2 bag folder (``metadata.yaml``) or a bare
+    ``.db3`` / ``.mcap`` file."""
+    p = Path(path)
+    if p.is_dir():
+        return (p / "metadata.yaml").is_file()
+    return p.suffix in (".bag", ".db3", ".mcap")
+
+
+def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=None, frontend=None,
+                   euroc_pixel_sigma: float = 0.5, seed: int = 0, progress=None) -> Recording:
+    """Read a supported data source (see the module doc) into a :class:`Recording`.
+
+    tracks: one of :data:`TRACK_SOURCES`.  calib / imu_calib: Kalibr ``camchain-imucam.yaml`` /
+    ``imu.yaml`` (required for a bag: its topics and calibration).  frontend: a
+    :class:`visfm_gtsam.frontend.FrontendConfig` (default settings when None).
+    euroc_pixel_sigma (px) and seed: noise of ground-truth tracks.  progress: optional callable
+    wrapping the frame iterable of the front end (e.g. ``tqdm``).
+    """
     from .io._common import as_path
     from .io.eqvio import default_eqvio_path, read_eqvio
 
+    if tracks not in TRACK_SOURCES:
+        raise InputError("tracks", f"one of {TRACK_SOURCES}", repr(tracks))
     euroc_pixel_sigma = finite_scalar("euroc_pixel_sigma", euroc_pixel_sigma, nonneg=True)
     check_int("seed", seed, minimum=0)
+    if progress is not None and not callable(progress):
+        raise InputError("progress", "None or a callable wrapping the frame iterable", describe(progress))
     if path is None:
         p = default_eqvio_path()
     else:
         p = as_path(path)
         if not p.exists():
-            raise InputError("DATA", "an EqVIO CSV file or an EuRoC ASL folder", f"{str(p)!r} (does not exist)")
+            raise InputError("DATA", "an EqVIO CSV file, an EuRoC ASL folder or a ROS bag",
+                             f"{str(p)!r} (does not exist)")
+    cams = _read_calib(calib, imu_calib)
+    if is_rosbag(p):
+        if tracks == "groundtruth":
+            raise InputError("tracks", "'auto' or 'frontend' for a ROS bag (a bag has no ground truth to "
+                             "synthesise tracks from)", repr(tracks))
+        return _rosbag(p, cams, frontend, progress)
     if p.is_dir():
-        return _euroc(p, euroc_pixel_sigma, seed)
+        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress)
+    if tracks != "auto" or cams[0] is not None:
+        raise InputError("tracks" if tracks != "auto" else "calib",
+                         "nothing else for an EqVIO CSV (it holds its tracks and calibration)",
+                         repr(tracks if tracks != "auto" else str(calib)))
     d = read_eqvio(p)
     frames = frames_from_observations(d.obs)
     return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs), truth=None,
-                     source="eqvio", path=p)
+                     source="eqvio", path=p, tracks="file")
 
 
-def _euroc(p: Path, sigma: float, seed: int) -> Recording:
-    from .io.euroc import read_euroc
+def _read_calib(calib, imu_calib):
+    from .io.kalibr import read_kalibr_camchain, read_kalibr_imu
+
+    cams = read_kalibr_camchain(calib) if calib is not None else None
+    imu = read_kalibr_imu(imu_calib) if imu_calib is not None else None
+    return cams, imu
+
+
+def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_frames: int | None):
+    """Front end over ``frame_iter`` ((t, [images])); frames outside the IMU span are skipped.
+
+    Returns (frames with observations, stats, snapshot): the snapshot (see :class:`Recording`) is
+    taken at frame ``min(n_frames // 2, 40)`` (frame 40 when the length is unknown) with the pixel
+    trails of its tracks over the previous 10 frames; only those 10 frames' pixels are kept, so
+    memory does not grow with the sequence.
+    """
+    from collections import deque
+
+    from .frontend import FeatureTracker, FrontendConfig
+
+    if frontend is not None and not isinstance(frontend, FrontendConfig):
+        raise InputError("frontend", "None or a FrontendConfig", describe(frontend))
+    tracker = FeatureTracker(rig, frontend)
+    it = progress(frame_iter) if progress is not None else frame_iter
+    out = []
+    t_lo, t_hi = float(imu.t[0]), float(imu.t[-1])
+    at = 40 if n_frames is None else max(0, min(n_frames // 2, 40))
+    recent: deque = deque(maxlen=10)
+    snapshot = None
+    k = 0
+    for t, images in it:
+        if t < t_lo or t > t_hi:
+            continue
+        f = tracker.process(t, images, imu)
+        if len(f):
+            out.append(f)
+        if snapshot is None:
+            ids, uv = tracker.pixels(0)
+            recent.append(dict(zip(ids.tolist(), uv)))
+            if k >= at:
+                trails = {i: np.array([d[i] for d in recent if i in d]) for i in ids.tolist()}
+                img = np.asarray(images[0])
+                snapshot = {"t": float(t), "image": img.copy(), "trails": trails}
+                recent.clear()
+        k += 1
+    return out, tracker.stats, snapshot
+
+
+def _rosbag(p: Path, cams, frontend, progress) -> Recording:
+    from .io.rosbag import open_rosbag
+
+    kal, kimu = cams
+    if kal is None:
+        raise InputError("--calib", "a Kalibr camchain-imucam.yaml for a ROS bag (its cameras, topics and "
+                         "timeshift)", "none given")
+    bag = open_rosbag(p, kal, imu_calib=kimu)
+    frames, stats, snap = _run_frontend(bag.rig, bag.imu, bag.iter_frames(), frontend, progress,
+                                        len(bag.frame_times))
+    if not frames:
+        raise InputError("DATA", "a bag whose images give feature tracks", f"{p}: no tracks")
+    return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=frames, t0_abs=float(bag.t0_abs), truth=None,
+                     source="rosbag", path=p, tracks="frontend", frontend_stats=stats, images=None,
+                     imu_noise=bag.imu_noise, snapshot=snap)
+
+
+def _has_images(mav0: Path) -> bool:
+    return any((c / "data").is_dir() and any((c / "data").iterdir()) for c in mav0.glob("cam*"))
+
+
+def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress) -> Recording:
+    from .io.euroc import read_euroc, resolve_mav0
 
     d = read_euroc(p)
-    if d.ground_truth is None:
-        raise InputError(f"{p}: mav0/state_groundtruth_estimate0", "ground truth to synthesise feature tracks from "
-                         "(this package has no image front end)", "no ground-truth folder")
-    from .sim.euroc_tracks import euroc_stream
+    kal, kimu = cams
+    rig = d.rig if kal is None else kal.rig
+    noise = d.imu_noise if kimu is None else kimu.noise
+    mav0 = resolve_mav0(p)
+    images = _has_images(mav0)
+    if rig is None:
+        raise InputError(f"{p}: mav0/cam*", "camera folders with sensor.yaml (or --calib)", "no camera")
+    if tracks == "groundtruth" or (tracks == "auto" and not images):
+        if d.ground_truth is None or tracks == "auto":
+            what = "images (mav0/cam*/data/*.png) for the front end"
+            if d.ground_truth is not None:
+                what += ", or tracks='groundtruth' (--tracks groundtruth) to synthesise them from the ground truth"
+            raise InputError(f"{p}: mav0/cam*/data", what, "no images" if not images else "no ground truth")
+        from .sim.euroc_tracks import euroc_stream
 
-    frames = euroc_stream(d, rng=np.random.default_rng(seed), sigma_px=sigma)
-    return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs), truth=d.ground_truth,
-                     source="euroc", path=p)
+        frames = euroc_stream(d, rng=np.random.default_rng(seed), sigma_px=sigma)
+        return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs),
+                         truth=d.ground_truth, source="euroc", path=p, tracks="groundtruth", imu_noise=noise)
+    if not images:
+        raise InputError(f"{p}: mav0/cam*/data", "images (mav0/cam*/data/*.png) for the front end", "no images")
+    from .io.images import EurocImages
+
+    names = d.camera_names if kal is None else tuple(f"cam{i}" for i in range(len(rig)))
+    src = EurocImages(mav0, cameras=names, t0_ns=d.t0_ns)
+    shift = 0.0 if kal is None else float(kal.timeshift[0])
+    it = ((t + shift, imgs) for t, imgs in src)
+    frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src))
+    if not frames:
+        raise InputError(f"{p}: mav0/cam*/data", "images that give feature tracks", "no tracks")
+    return Recording(name=p.name, imu=d.imu, rig=rig, frames=frames, t0_abs=float(d.t0_abs), truth=d.ground_truth,
+                     source="euroc", path=p, tracks="frontend", frontend_stats=stats, images=src, imu_noise=noise,
+                     snapshot=snap)

@@ -32,15 +32,23 @@ def load_vio_config(config_file=None, overrides=()):
 
 
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
-                    recording=None, print_fn=print) -> int:
-    """``visfm vio``: load, run, write outputs, print a summary; returns the exit code."""
+                    recording=None, print_fn=print, tracks: str = "auto", calib=None, imu_calib=None) -> int:
+    """``visfm vio``: load (tracks / calib / imu_calib as :func:`load_recording`), run, write outputs,
+    print a summary; returns the exit code."""
     from ..recording import load_recording
     from ..vio.policy import run_vio
     from .report import summary_lines, write_run
 
     cfg = load_vio_config(config_file, overrides)
     out = _output_path(out)
-    rec = load_recording(data) if recording is None else recording
+    fbar = None
+    if progress and recording is None:
+        from tqdm import tqdm
+
+        def fbar(it):
+            return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="front end")
+    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, progress=fbar) \
+        if recording is None else recording
     bar = None
     if progress:
         from tqdm import tqdm
@@ -54,7 +62,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     except OSError as exc:
         raise InputError("--out", "a writable output path", f"{str(out)!r} ({type(exc).__name__}: {exc})") from None
     print_fn(f"{rec.name}: {rec.duration:.1f} s, {len(rec.frames)} frames, {len(rec.rig)} camera(s), "
-             f"IMU {len(rec.imu)} samples")
+             f"IMU {len(rec.imu)} samples, tracks: {rec.tracks}")
     for line in summary_lines(run):
         print_fn(line)
     if rec.truth is not None and run.estimates:

@@ -1,6 +1,6 @@
 """``visfm`` command line: thin wrappers over library functions.
 
-Subcommands: ``demo``, ``init``, ``vio``, ``experiment``.  Caller mistakes
+Subcommands: ``demo``, ``init``, ``vio``, ``track``, ``experiment``.  Caller mistakes
 (:class:`InputError`, and argument vectors argparse refuses) print one line
 ``visfm: error: ...`` on stderr and exit with code 2; no traceback, no usage
 dump (``--help`` prints the usage).
@@ -37,18 +37,37 @@ def _run_demo(args) -> int:
     return run_demo(out=args.out, plots=not args.no_plots, progress=not args.quiet)
 
 
+_DATA_HELP = ("EqVIO/tracks CSV, EuRoC ASL folder (images: the front end) or ROS bag (with --calib); "
+              "default: the embedded data")
+
+
+def _add_source(p, tracks: bool = True):
+    if tracks:
+        p.add_argument("--tracks", choices=("auto", "frontend", "groundtruth"), default="auto",
+                       help="where the tracks come from: auto (the file's, else the front end on the images), "
+                            "frontend, or groundtruth (synthesised from an ASL folder's ground truth)")
+    p.add_argument("--calib", default=None, metavar="CAMCHAIN",
+                   help="Kalibr camchain-imucam.yaml (cameras, image topics, timeshift); required for a bag")
+    p.add_argument("--imu-calib", default=None, metavar="IMU_YAML", help="Kalibr imu.yaml (noise, IMU topic)")
+
+
 def _add_init(sub):
     from .init import InitDefaults
     d = InitDefaults()
     p = sub.add_parser("init", help="initialise on the window that starts at --t0 (closed form + gates + LM)")
-    p.add_argument("data", nargs="?", default=None, help="EqVIO CSV or EuRoC ASL folder (default: embedded data)")
+    p.add_argument("data", nargs="?", default=None, help=_DATA_HELP)
     p.add_argument("--t0", type=float, required=True, help="window start, s from the start of the data")
-    p.add_argument("--frames", type=int, default=d.frames, help=f"frames in the window (default {d.frames})")
-    p.add_argument("--stride", type=int, default=d.stride, help=f"use every S-th frame (default {d.stride})")
+    p.add_argument("--frames", type=int, default=None,
+                   help=f"frames in the window (default {d.frames}, fewer when the data is shorter)")
+    p.add_argument("--stride", type=int, default=None, help=f"use every S-th frame (default {d.stride})")
     p.add_argument("--solver", choices=("p2o", "o2o"), default="p2o")
     p.add_argument("--no-refine", action="store_true", help="closed form only (no LM)")
     p.add_argument("--acc-bias", default=None, metavar="BX,BY,BZ",
                    help="known accelerometer bias, m/s^2, gtsam sign (removed and held; e.g. from a previous vio)")
+    p.add_argument("--no-grow", action="store_true",
+                   help=f"only the first window (default: also {', '.join(map(str, d.grow))} frames while the "
+                        f"window is refused or its gravity tilt std exceeds {d.max_tilt_std_deg:g} deg)")
+    _add_source(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.set_defaults(func=_run_init)
 
@@ -66,8 +85,10 @@ def _run_init(args) -> int:
             ba = None
         if ba is None or len(ba) != 3:
             raise InputError("--acc-bias", "three comma-separated numbers BX,BY,BZ", repr(args.acc_bias))
+    kw = {"grow": ()} if args.no_grow else {}
     rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
-                  do_refine=not args.no_refine, known_acc_bias=ba)
+                  do_refine=not args.no_refine, known_acc_bias=ba, tracks=args.tracks, calib=args.calib,
+                  imu_calib=args.imu_calib, **kw)
     if args.json:
         print(json.dumps(rep))
     else:
@@ -78,20 +99,37 @@ def _run_init(args) -> int:
 
 def _add_vio(sub):
     p = sub.add_parser("vio", help="initialise and run iSAM2 VIO to the end of the data")
-    p.add_argument("data", nargs="?", default=None, help="EqVIO CSV or EuRoC ASL folder (default: embedded data)")
+    p.add_argument("data", nargs="?", default=None, help=_DATA_HELP)
     p.add_argument("--config", default=None, help="YAML file mapping onto VioConfig (policy, smoother, gravity)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config field, e.g. --set smoother.pixel_sigma=0.7 (repeatable)")
     p.add_argument("--out", default="traj.txt", help="TUM trajectory file; a .csv and PNGs go next to it")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_source(p)
     p.set_defaults(func=_run_vio)
 
 
 def _run_vio(args) -> int:
     from .demo import run_vio_command
     return run_vio_command(args.data, out=args.out, config_file=args.config, overrides=args.set,
-                           plots=not args.no_plots, progress=not args.quiet)
+                           plots=not args.no_plots, progress=not args.quiet, tracks=args.tracks,
+                           calib=args.calib, imu_calib=args.imu_calib)
+
+
+def _add_track(sub):
+    p = sub.add_parser("track", help="run the image front end alone and write the tracks (a CSV init/vio read)")
+    p.add_argument("data", help="EuRoC ASL folder with images, or a ROS bag (with --calib)")
+    p.add_argument("--out", default="tracks.csv", help="tracks CSV (.csv or .csv.gz); an overlay PNG goes next to it")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_source(p, tracks=False)
+    p.set_defaults(func=_run_track)
+
+
+def _run_track(args) -> int:
+    from .track import run_track_command
+    return run_track_command(args.data, out=args.out, calib=args.calib, imu_calib=args.imu_calib,
+                             progress=not args.quiet)
 
 
 def _add_experiment(sub):
@@ -116,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_demo(sub)
     _add_init(sub)
     _add_vio(sub)
+    _add_track(sub)
     _add_experiment(sub)
     return parser
 

@@ -30,12 +30,18 @@ and the named scenes of :mod:`visfm_gtsam.sim.degenerate`):
   triangulates the points, the still image sequence gives v0 = 0, the
   accelerometer g0; measured |v0| error 0.01 m/s, gravity 0.35 deg) and gets
   ``OK`` (unbiased model).
-* ``min_acc_excitation`` = 0.25 m/s^2 RMS variation of the frame-to-frame mean
+* ``min_acc_excitation`` = 0.1 m/s^2 RMS variation of the frame-to-frame mean
   linear acceleration, single camera only: below it a single camera cannot see
   metric scale (constant velocity is the textbook degenerate case: measured
-  1e-14 noise-free, 0.011 and 0.052 m/s^2 with 2e-3 and 1e-2 m/s^2/sqrt(Hz)
+  1e-14 noise-free, 0.010 and 0.049 m/s^2 with 2e-3 and 1e-2 m/s^2/sqrt(Hz)
   accelerometer noise, so the former 0.05 let noisy constant-velocity windows
-  through); good windows measured >= 0.77 (walking), >= 0.82 (planar).  A rig
+  through); good windows measured >= 0.77 (walking), >= 0.82 (planar).  The
+  former 0.25 refused real EuRoC V1_01 2.1 s windows at 0.19-0.25 m/s^2 whose
+  refined velocity agreed with the VIO to 0.02-0.05 m/s (T = 7-9.5 s); among
+  accepted windows the refined velocity error does not depend on this measure
+  (Spearman rho -0.03 over 43 windows), so the gate is only a degeneracy test.
+  How well a window determines the state is LM's marginal covariance
+  (``InitOutcome.tilt_std_deg`` / ``velocity_std``), not this number.  A rig
   with a baseline measures scale directly, so the gate does not apply to it:
   a stereo rig at constant velocity is solvable (measured 2.6 % median
   velocity error, like general motion).
@@ -102,7 +108,7 @@ class QualityGates:
 
     min_frames: int | None = None
     min_points: int = 5
-    min_acc_excitation: float = 0.25
+    min_acc_excitation: float = 0.1
     min_rotation_deg: float = 5.0
     min_rotation_axes_deg: float = 1.0
     min_parallax_deg: float = 0.5

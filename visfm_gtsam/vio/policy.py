@@ -3,12 +3,12 @@
 :class:`VioPipeline` consumes IMU samples and frames in time order:
 
 1. Until initialised, every ``try_every`` frames it looks at the last frames:
-   * static start: if the IMU over the last ``static_window`` s is quiet
-     (accelerometer and gyroscope standard deviations below thresholds) and the
-     tracks do not move (median displacement below ``static_px``), it
-     initialises statically -- gravity from the mean specific force, zero
-     velocity, gyroscope bias from the mean rate -- and the smoother takes over
-     with zero-velocity constraints while the platform stays at rest;
+   * static start: if the tracks have not moved over the last ``static_window``
+     s (median displacement below ``static_px``) and the IMU shows no motion
+     beyond vibration (:meth:`VioPipeline._static`), it initialises statically
+     -- gravity from the mean specific force, zero velocity, gyroscope bias from
+     the mean rate -- and the smoother takes over with zero-velocity
+     constraints while the platform stays at rest;
    * otherwise the closed form on a sliding window of ``window_frames`` frames
      every ``window_stride`` frames: gyroscope bias by :func:`estimate_gyro_bias`,
      the p2o (or o2o) solve at that bias with the quality gates, then LM
@@ -61,6 +61,8 @@ class InitPolicyConfig:
     static_acc_std: float = 0.08
     static_gyro_std: float = 0.01
     static_px: float = 1.0
+    static_min_tracks: int = 10
+    static_vibration_acc_std: float = 0.3
     max_attempts: int | None = None
 
     def __post_init__(self):
@@ -70,7 +72,8 @@ class InitPolicyConfig:
                       expected="a positive integer (window_frames >= 3)")
         if self.solver not in ("p2o", "o2o"):
             raise InputError("policy.solver", "'p2o' or 'o2o'", repr(self.solver))
-        for name in ("static_window", "static_acc_std", "static_gyro_std", "static_px"):
+        check_int("policy.static_min_tracks", self.static_min_tracks, minimum=1)
+        for name in ("static_window", "static_acc_std", "static_gyro_std", "static_px", "static_vibration_acc_std"):
             finite_scalar(f"policy.{name}", getattr(self, name), positive=True)
         for name in ("estimate_gyro_bias", "acc_bias", "static_init"):
             check_bool(f"policy.{name}", getattr(self, name))
@@ -186,12 +189,20 @@ class VioPipeline:
     # ---------------------------------------------------------------- static
 
     def _static(self, t: float) -> bool:
+        """Whether the platform is at rest over the last ``static_window`` s.
+
+        With at least ``static_min_tracks`` tracks common to the first and last frame of the window,
+        the images decide: at rest when their median displacement (camera 0) is below ``static_px``
+        and the 50 ms means of the specific force vary by less than ``static_vibration_acc_std``
+        (a vehicle on the ground with its motors running shakes its IMU far above the raw
+        thresholds -- EuRoC V1_01: 0.6-1.3 m/s^2 raw, 0.10-0.16 m/s^2 in 50 ms means -- while its
+        images stay within 0.2 px).  Without enough tracks the raw IMU decides (standard deviations
+        below ``static_acc_std`` and ``static_gyro_std``).
+        """
         c = self.config.policy
         imu = self.imu
         m = (imu.t >= t - c.static_window) & (imu.t <= t)
         if m.sum() < 5 or t - imu.t[0] < c.static_window:
-            return False
-        if imu.acc[m].std(axis=0).max() > c.static_acc_std or imu.gyro[m].std(axis=0).max() > c.static_gyro_std:
             return False
         fr = [f for f in self._frames if f.t >= t - c.static_window]
         if len(fr) < 2:
@@ -199,10 +210,20 @@ class VioPipeline:
         a, b = fr[0], fr[-1]
         ma, mb = a.cam == 0, b.cam == 0
         common, ia, ib = np.intersect1d(a.point_id[ma], b.point_id[mb], return_indices=True)
-        if common.size == 0:
-            return True  # nothing tracked: the IMU decides
+        if common.size < c.static_min_tracks:
+            return bool(imu.acc[m].std(axis=0).max() <= c.static_acc_std
+                        and imu.gyro[m].std(axis=0).max() <= c.static_gyro_std)
         d = np.linalg.norm(a.xy[ma][ia] - b.xy[mb][ib], axis=1) * self._focal
-        return bool(np.median(d) < c.static_px)
+        if not np.median(d) < c.static_px:
+            return False
+        acc = imu.acc[m]
+        dt = float(np.median(np.diff(imu.t[m])))
+        k = max(1, int(round(0.05 / dt)))
+        n = acc.shape[0] // k * k
+        if n < 2 * k:
+            return bool(acc.std(axis=0).max() <= c.static_vibration_acc_std)
+        means = acc[:n].reshape(-1, k, 3).mean(axis=1)
+        return bool(means.std(axis=0).max() <= c.static_vibration_acc_std)
 
     def _static_init(self, t: float):
         c = self.config.policy
@@ -242,7 +263,7 @@ class VioPipeline:
             self._failures.append((fr[-1].t, out.status, out.reason))
             return False
         rr = out.refine
-        self.smoother = VioSmoother.from_refine(rr, w, self.config.smoother)
+        self.smoother = VioSmoother.from_refine(rr, out.window, self.config.smoother)  # tracks may be dropped
         self.smoother.add_imu(self.imu.t, self.imu.gyro, self.imu.acc)
         self.init = InitReport("closed_form", float(rr.keyframe_times[-1]), self._attempts, list(self._failures),
                                outcome=out, elapsed=self._init_elapsed)
