@@ -29,7 +29,7 @@ from ._checks import check_int, describe, finite_scalar
 from .errors import InputError
 from .types import ImuData, Rig, frames_from_observations
 
-__all__ = ["Recording", "load_recording", "TRACK_SOURCES", "is_rosbag"]
+__all__ = ["Recording", "load_recording", "TRACK_SOURCES", "is_rosbag", "FrameStream"]
 
 #: ``tracks=`` of :func:`load_recording`: "auto" (the file's tracks, else the front end on the images),
 #: "frontend" (the images, required), "groundtruth" (synthesised from an ASL folder's ground truth).
@@ -67,6 +67,9 @@ class Recording:
 
     @property
     def duration(self) -> float:
+        """Span of the tracks (or, for a stream, of the IMU), s."""
+        if isinstance(self.frames, FrameStream):
+            return float(self.imu.t[-1] - self.imu.t[0])
         return float(min(self.frames[-1].t, self.imu.t[-1]) - self.frames[0].t) if self.frames else 0.0
 
     def window(self, t0: float, frames: int = 15, stride: int = 3):
@@ -97,6 +100,8 @@ class Recording:
 
     def frame_index_at(self, t: float, field: str = "--t0") -> int:
         """Index of the first frame at or after time t (s from the data start)."""
+        if isinstance(self.frames, FrameStream):
+            raise InputError("recording", "frames in memory (load_recording(..., stream=False))", "a FrameStream")
         times = np.array([f.t for f in self.frames])
         if not times.size:
             raise InputError("DATA", "a recording with frames", "no frame")
@@ -104,6 +109,109 @@ class Recording:
         if i >= len(self.frames):
             raise InputError(field, f"a time before the last frame ({times[-1]:.3f} s)", f"{t!r}")
         return i
+
+
+class FrameStream:
+    """Front-end frames of an image source, produced by a child process while the caller consumes them.
+
+    Iterating starts a process that decodes the images one frame at a time and runs the front end;
+    its :class:`Frame` objects come through a bounded queue (``queue_frames`` frames: memory stays
+    flat however long the sequence), so on two cores the front end and the caller's smoother run in
+    parallel.  After the iteration, :attr:`stats` and :attr:`snapshot` hold what the front end
+    reported.  A failure in the child is raised in the caller as the same error type.  Iterable once.
+
+    spec: what the child opens -- ("euroc", mav0 folder, camera names, t0_ns, timeshift s, calib,
+    imu_calib) or ("rosbag", path, calib, imu_calib); rig, imu: the recording's; n_frames: the number
+    of image frames (for progress bars), or None.
+    """
+
+    def __init__(self, spec: tuple, rig: Rig, imu: ImuData, frontend=None, n_frames: int | None = None,
+                 queue_frames: int = 32):
+        self.spec = spec
+        self.rig = rig
+        self.imu = imu
+        self.frontend = frontend
+        self.n_frames = n_frames
+        self.queue_frames = int(queue_frames)
+        self.stats = None
+        self.snapshot = None
+        self._used = False
+
+    def __len__(self) -> int:
+        return int(self.n_frames or 0)
+
+    def __iter__(self):
+        import multiprocessing as mp
+
+        from .types import Frame
+
+        if self._used:
+            raise InputError("frames", "a FrameStream iterated once (load the recording again)", "a second pass")
+        self._used = True
+        ctx = mp.get_context("spawn")
+        q = ctx.Queue(maxsize=self.queue_frames)
+        proc = ctx.Process(target=_stream_child, args=(self.spec, self.frontend, q), daemon=True)
+        proc.start()
+        try:
+            while True:
+                try:
+                    kind, payload = q.get(timeout=120.0)
+                except Exception:  # queue.Empty: the child died without a word
+                    if not proc.is_alive():
+                        raise InputError("DATA", "a front-end process that runs to the end",
+                                         f"exit code {proc.exitcode}") from None
+                    continue
+                if kind == "frame":
+                    t, cam, pid, xy, t_obs = payload
+                    yield Frame(t, cam, pid, xy, t_obs)
+                elif kind == "done":
+                    self.stats, self.snapshot = payload
+                    break
+                else:  # "error"
+                    cls, field, expected, actual, text = payload
+                    if cls == "InputError":
+                        raise InputError(field, expected, actual)
+                    if cls == "DataFormatError":
+                        from .errors import DataFormatError
+
+                        raise DataFormatError(field, expected, actual)
+                    raise InputError("DATA", "images the front end can process", text)
+        finally:
+            if proc.is_alive():
+                proc.terminate()
+            proc.join(timeout=5.0)
+
+
+def _stream_child(spec, frontend, q) -> None:
+    """Child process of :class:`FrameStream`: open the source, run the front end, send frames."""
+    try:
+        if spec[0] == "euroc":
+            _, mav0, names, t0_ns, shift, calib, imu_calib = spec
+            from .io.euroc import read_euroc
+            from .io.images import EurocImages
+
+            d = read_euroc(mav0)
+            kal, _ = _read_calib(calib, imu_calib)
+            rig = d.rig if kal is None else kal.rig
+            src = EurocImages(mav0, cameras=names, t0_ns=t0_ns)
+            it = ((t + shift, imgs) for t, imgs in src)
+            imu, n = d.imu, len(src)
+        else:
+            _, path, calib, imu_calib = spec
+            from .io.rosbag import open_rosbag
+
+            kal, kimu = _read_calib(calib, imu_calib)
+            bag = open_rosbag(path, kal, imu_calib=kimu)
+            rig, imu, it, n = bag.rig, bag.imu, bag.iter_frames(), len(bag.frame_times)
+
+        def send(f):
+            q.put(("frame", (f.t, np.asarray(f.cam), np.asarray(f.point_id), np.asarray(f.xy), np.asarray(f.t_obs))))
+
+        _, stats, snap = _run_frontend(rig, imu, it, frontend, None, n, emit=send)
+        q.put(("done", (stats, snap)))
+    except Exception as exc:  # reported to the parent, which raises it
+        q.put(("error", (type(exc).__name__, getattr(exc, "field", None), getattr(exc, "expected", None),
+                         getattr(exc, "actual", None), f"{type(exc).__name__}: {exc}")))
 
 
 def is_rosbag(path) -> bool:
@@ -116,14 +224,17 @@ def is_rosbag(path) -> bool:
 
 
 def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=None, frontend=None,
-                   euroc_pixel_sigma: float = 0.5, seed: int = 0, progress=None) -> Recording:
+                   euroc_pixel_sigma: float = 0.5, seed: int = 0, progress=None, stream: bool = False) -> Recording:
     """Read a supported data source (see the module doc) into a :class:`Recording`.
 
     tracks: one of :data:`TRACK_SOURCES`.  calib / imu_calib: Kalibr ``camchain-imucam.yaml`` /
     ``imu.yaml`` (required for a bag: its topics and calibration).  frontend: a
     :class:`visfm_gtsam.frontend.FrontendConfig` (default settings when None).
     euroc_pixel_sigma (px) and seed: noise of ground-truth tracks.  progress: optional callable
-    wrapping the frame iterable of the front end (e.g. ``tqdm``).
+    wrapping the frame iterable of the front end (e.g. ``tqdm``).  stream: for an image source, do
+    not run the front end now: ``frames`` is then a :class:`FrameStream` that runs it in a child
+    process while the frames are consumed (what ``visfm vio`` does; iterable once, no random access,
+    so :meth:`Recording.window` needs ``stream=False``).
     """
     from .io._common import as_path
     from .io.eqvio import default_eqvio_path, read_eqvio
@@ -146,9 +257,9 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
         if tracks == "groundtruth":
             raise InputError("tracks", "'auto' or 'frontend' for a ROS bag (a bag has no ground truth to "
                              "synthesise tracks from)", repr(tracks))
-        return _rosbag(p, cams, frontend, progress)
+        return _rosbag(p, cams, frontend, progress, stream, calib, imu_calib)
     if p.is_dir():
-        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress)
+        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, calib, imu_calib)
     if tracks != "auto" or cams[0] is not None:
         raise InputError("tracks" if tracks != "auto" else "calib",
                          "nothing else for an EqVIO CSV (it holds its tracks and calibration)",
@@ -167,10 +278,12 @@ def _read_calib(calib, imu_calib):
     return cams, imu
 
 
-def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_frames: int | None):
+def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_frames: int | None, emit=None):
     """Front end over ``frame_iter`` ((t, [images])); frames outside the IMU span are skipped.
 
-    Returns (frames with observations, stats, snapshot): the snapshot (see :class:`Recording`) is
+    Returns (frames with observations, stats, snapshot) -- with ``emit``, each frame with
+    observations is passed to it instead of kept (the list comes back empty).  The snapshot (see
+    :class:`Recording`) is
     taken at frame ``min(n_frames // 2, 40)`` (frame 40 when the length is unknown) with the pixel
     trails of its tracks over the previous 10 frames; only those 10 frames' pixels are kept, so
     memory does not grow with the sequence.
@@ -194,7 +307,10 @@ def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_fram
             continue
         f = tracker.process(t, images, imu)
         if len(f):
-            out.append(f)
+            if emit is None:
+                out.append(f)
+            else:
+                emit(f)
         if snapshot is None:
             ids, uv = tracker.pixels(0)
             recent.append(dict(zip(ids.tolist(), uv)))
@@ -207,7 +323,7 @@ def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_fram
     return out, tracker.stats, snapshot
 
 
-def _rosbag(p: Path, cams, frontend, progress) -> Recording:
+def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib) -> Recording:
     from .io.rosbag import open_rosbag
 
     kal, kimu = cams
@@ -215,6 +331,10 @@ def _rosbag(p: Path, cams, frontend, progress) -> Recording:
         raise InputError("--calib", "a Kalibr camchain-imucam.yaml for a ROS bag (its cameras, topics and "
                          "timeshift)", "none given")
     bag = open_rosbag(p, kal, imu_calib=kimu)
+    if stream:
+        fs = FrameStream(("rosbag", p, calib, imu_calib), bag.rig, bag.imu, frontend, len(bag.frame_times))
+        return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=fs, t0_abs=float(bag.t0_abs), truth=None,
+                         source="rosbag", path=p, tracks="frontend", imu_noise=bag.imu_noise)
     frames, stats, snap = _run_frontend(bag.rig, bag.imu, bag.iter_frames(), frontend, progress,
                                         len(bag.frame_times))
     if not frames:
@@ -228,7 +348,8 @@ def _has_images(mav0: Path) -> bool:
     return any((c / "data").is_dir() and any((c / "data").iterdir()) for c in mav0.glob("cam*"))
 
 
-def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress) -> Recording:
+def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress, stream=False, calib=None,
+           imu_calib=None) -> Recording:
     from .io.euroc import read_euroc, resolve_mav0
 
     d = read_euroc(p)
@@ -257,6 +378,10 @@ def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progre
     names = d.camera_names if kal is None else tuple(f"cam{i}" for i in range(len(rig)))
     src = EurocImages(mav0, cameras=names, t0_ns=d.t0_ns)
     shift = 0.0 if kal is None else float(kal.timeshift[0])
+    if stream:
+        fs = FrameStream(("euroc", mav0, names, d.t0_ns, shift, calib, imu_calib), rig, d.imu, frontend, len(src))
+        return Recording(name=p.name, imu=d.imu, rig=rig, frames=fs, t0_abs=float(d.t0_abs), truth=d.ground_truth,
+                         source="euroc", path=p, tracks="frontend", images=src, imu_noise=noise)
     it = ((t + shift, imgs) for t, imgs in src)
     frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src))
     if not frames:

@@ -47,7 +47,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
 
         def fbar(it):
             return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="front end")
-    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, progress=fbar) \
+    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, progress=fbar, stream=True) \
         if recording is None else recording
     bar = None
     if progress:

@@ -28,7 +28,7 @@ class InitDefaults:
     window is refused or its gravity direction is weakly determined (LM's marginal tilt std above
     ``max_tilt_std_deg``): rotation over a longer window separates the accelerometer bias from the
     tilt.  When the data holds fewer frames than the default window, the window is shortened to fit
-    (at least 3 frames)."""
+    (at least 3 frames; every frame when fewer than 5 fit at the default stride)."""
 
     frames: int = 15
     stride: int = 3
@@ -79,7 +79,10 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     i0 = rec.frame_index_at(t0)
     n_fit = (len(rec.frames) - 1 - i0) // stride + 1  # frames a window from i0 can hold at this stride
     if defaults and n_fit < frames:
-        frames = max(3, n_fit)
+        if n_fit < 5:  # short data: every frame rather than a 2-frame window
+            stride = 1
+            n_fit = len(rec.frames) - i0
+        frames = max(3, min(frames, n_fit))
     span = (frames - 1) * stride
     if span >= len(rec.frames):
         raise InputError("--frames", f"a window of {frames} frames every {stride} inside the data's "

@@ -79,6 +79,11 @@ class FrontendConfig:
     ``equalize``: ``cv2.equalizeHist`` on every image (the EuRoC cameras differ
     in exposure; on its first stereo frame the left-right matches of 200
     corners go from 76 to 101).
+
+    Wide fields of view: an observation whose ray is more than ``max_ray_angle_deg`` from its
+    camera's optical axis is not output (a fisheye pixel near or beyond 90 deg has no usable
+    normalized coordinates x/z, y/z: they grow as tan(angle) and change sign past 90 deg); the
+    track itself keeps being tracked in the image.
     """
 
     max_tracks: int = 200
@@ -105,6 +110,7 @@ class FrontendConfig:
     stereo_lr_px: float = 0.5
     uint16_bits: int = 16
     equalize: bool = True
+    max_ray_angle_deg: float = 80.0
 
     def __post_init__(self):
         if isinstance(self.tracker, str) and not isinstance(self.tracker, TrackerKind):
@@ -138,6 +144,7 @@ class FrontendConfig:
         _check_float("stereo_epipolar_px", self.stereo_epipolar_px, 0.0)
         _check_float("stereo_lr_px", self.stereo_lr_px, 0.0)
         _check_int("uint16_bits", self.uint16_bits, 8, 16)
+        _check_float("max_ray_angle_deg", self.max_ray_angle_deg, 0.0, hi=89.0)
         for name in ("stereo", "equalize"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"frontend.{name}", "a bool", repr(getattr(self, name)))

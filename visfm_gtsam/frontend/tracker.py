@@ -123,6 +123,7 @@ class FeatureTracker:
             raise InputError("config", "a FrontendConfig", describe(config))
         self.rig = rig
         self.config = config
+        self._max_tan2 = float(np.tan(np.radians(config.max_ray_angle_deg)) ** 2)
         self._rng = np.random.default_rng(config.ransac_seed)
         self._shape: list = [None if c.width is None or c.height is None else (c.height, c.width)
                              for c in rig.cameras]
@@ -306,7 +307,8 @@ class FeatureTracker:
             if not np.any(m):
                 continue
             xy = undistort_pixels(self.rig.cameras[c], uv[m])
-            good = np.all(np.isfinite(xy), axis=1)
+            # rays beyond max_ray_angle_deg (fisheye) have no usable normalized coordinates: not output
+            good = np.all(np.isfinite(xy), axis=1) & (np.einsum("ni,ni->n", xy, xy) <= self._max_tan2)
             pid = self._ids[m][good]
             cams.append(np.full(pid.size, c, np.int64))
             pids.append(pid)

@@ -52,8 +52,8 @@ from ..types import Camera, Rig
 from ._common import as_path, data_error, find_file, load_yaml, yaml_matrix, yaml_number, yaml_numbers
 from .euroc import ImuNoiseParams
 
-__all__ = ["KalibrCameras", "KalibrImu", "read_kalibr_camchain", "read_kalibr_imu", "CAMERA_MODELS_KALIBR",
-           "DISTORTION_MODELS_KALIBR"]
+__all__ = ["KalibrCameras", "KalibrImu", "read_kalibr_camchain", "write_kalibr_camchain", "read_kalibr_imu",
+           "write_kalibr_imu", "CAMERA_MODELS_KALIBR", "DISTORTION_MODELS_KALIBR"]
 
 #: Kalibr ``camera_model`` values this reader accepts.
 CAMERA_MODELS_KALIBR = ("pinhole",)
@@ -141,6 +141,7 @@ def _read_camera(path: Path, key: str, block: dict):
         fu, fv, cu, cv = yaml_numbers(path, block, "intrinsics", (4,))
         res = yaml_numbers(path, block, "resolution", (2,))
         shift = yaml_number(path, block, "timeshift_cam_imu", required=False, default=0.0)
+        line_delay = yaml_number(path, block, "line_delay", required=False, default=0.0)
     except InputError as exc:
         raise _block_error(path, key, exc) from None
     _check_rigid(path, f"{key}.T_cam_imu", T_cam_imu)
@@ -172,7 +173,11 @@ def _read_camera(path: Path, key: str, block: dict):
                          repr(overlaps)[:80])
     K = np.array([[fu, 0.0, cu], [0.0, fv, cv], [0.0, 0.0, 1.0]])
     try:
-        cam = Camera(_inverse(T_cam_imu), K=K, dist=dist, width=int(res[0]), height=int(res[1]), model=cam_model)
+        if line_delay < 0:
+            raise InputError(f"{key}.line_delay", "a non-negative rolling-shutter readout time per row (s)",
+                             repr(line_delay))
+        cam = Camera(_inverse(T_cam_imu), K=K, dist=dist, width=int(res[0]), height=int(res[1]), model=cam_model,
+                     row_time=line_delay)
     except InputError as exc:  # pragma: no cover - the checks above cover Camera's contract
         raise data_error(path, key, exc.expected, exc.actual) from None
     return cam, T_cam_imu, _topic(path, f"{key}.rostopic", block), float(shift), tuple(overlaps)
@@ -269,3 +274,83 @@ def read_kalibr_imu(path) -> KalibrImu:
             raise data_error(path, prefix + key, "a non-negative noise parameter", repr(vals[name]))
     topic = _topic(path, prefix + "rostopic", block)
     return KalibrImu(noise=ImuNoiseParams(rate_hz=rate, **vals), topic=topic, path=path)
+
+
+def write_kalibr_camchain(path, rig: Rig, *, topics=None, timeshift=None) -> Path:
+    """Write ``rig`` as a Kalibr ``camchain-imucam.yaml`` (readable by :func:`read_kalibr_camchain`).
+
+    Per camera: ``T_cam_imu`` = inverse of ``Camera.T_imu_cam``, pinhole ``intrinsics``,
+    ``distortion_model`` radtan / equidistant / none with ``distortion_coeffs``, ``resolution``,
+    ``rostopic`` (``topics[i]``, default ``/cam<i>/image_raw``), ``timeshift_cam_imu``
+    (``timeshift[i]`` s, default 0), ``cam_overlaps`` (every other camera), ``line_delay`` (the
+    rolling-shutter ``row_time``, only when > 0), and ``T_cn_cnm1`` for cameras after the first.
+    Cameras need K and a size.  Returns the path.
+    """
+    import yaml
+
+    from .._checks import describe
+    from ._common import as_path
+
+    path = as_path(path)
+    if not isinstance(rig, Rig):
+        raise InputError("rig", "a Rig", describe(rig))
+    n = len(rig)
+    topics = [f"/cam{i}/image_raw" for i in range(n)] if topics is None else list(topics)
+    timeshift = [0.0] * n if timeshift is None else [float(x) for x in timeshift]
+    if len(topics) != n or len(timeshift) != n:
+        raise InputError("topics/timeshift", f"one entry per camera ({n})", f"{len(topics)} / {len(timeshift)}")
+    out = {}
+    prev = None
+    for i, cam in enumerate(rig.cameras):
+        if cam.K is None or cam.width is None or cam.height is None:
+            raise InputError(f"rig.cameras[{i}]", "intrinsics K and the image size", "missing")
+        T_cam_imu = _inverse(cam.T_imu_cam)
+        if cam.dist is None or not np.any(cam.dist):
+            dmodel, coeffs = "none", []
+        elif cam.model == "equidistant":
+            dmodel, coeffs = "equidistant", [float(x) for x in cam.dist[:4]]
+        else:
+            if cam.dist.shape[0] > 4 and np.any(cam.dist[4:] != 0):
+                raise InputError(f"rig.cameras[{i}].dist", "4 radtan coefficients (Kalibr's radtan has no k3)",
+                                 f"{cam.dist.shape[0]} with non-zero higher terms")
+            dmodel, coeffs = "radtan", [float(x) for x in cam.dist[:4]]
+        block = {
+            "T_cam_imu": [[float(x) for x in row] for row in T_cam_imu],
+            "cam_overlaps": [j for j in range(n) if j != i],
+            "camera_model": "pinhole",
+            "distortion_coeffs": coeffs,
+            "distortion_model": dmodel,
+            "intrinsics": [float(cam.K[0, 0]), float(cam.K[1, 1]), float(cam.K[0, 2]), float(cam.K[1, 2])],
+            "resolution": [int(cam.width), int(cam.height)],
+            "rostopic": str(topics[i]),
+            "timeshift_cam_imu": timeshift[i],
+        }
+        if cam.row_time > 0:
+            block["line_delay"] = float(cam.row_time)
+        if prev is not None:
+            block["T_cn_cnm1"] = [[float(x) for x in row] for row in T_cam_imu @ _inverse(prev)]
+        prev = T_cam_imu
+        out[f"cam{i}"] = block
+    path.write_text(yaml.safe_dump(out, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def write_kalibr_imu(path, noise: ImuNoiseParams, *, topic: str = "/imu0") -> Path:
+    """Write a Kalibr ``imu.yaml`` (``imu0`` block: noise densities, random walks, update_rate, rostopic)."""
+    import yaml
+
+    from .._checks import describe
+    from ._common import as_path
+
+    path = as_path(path)
+    if not isinstance(noise, ImuNoiseParams):
+        raise InputError("noise", "an ImuNoiseParams", describe(noise))
+    block = {"accelerometer_noise_density": float(noise.acc_noise_density),
+             "accelerometer_random_walk": float(noise.acc_random_walk),
+             "gyroscope_noise_density": float(noise.gyro_noise_density),
+             "gyroscope_random_walk": float(noise.gyro_random_walk),
+             "rostopic": str(topic)}
+    if noise.rate_hz is not None:
+        block["update_rate"] = float(noise.rate_hz)
+    path.write_text(yaml.safe_dump({"imu0": block}, sort_keys=False), encoding="utf-8")
+    return path

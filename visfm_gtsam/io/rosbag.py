@@ -632,6 +632,8 @@ def write_rosbag(path, *, imu: ImuData, t0_abs: float, frames: Iterable = (), im
     imu_ns = t0_ns + np.round(imu.t * 1e9).astype(np.int64)
     if imu_ns[0] <= 0:
         raise InputError("imu.t", "stamps after the bag clock's zero (t0_abs + t > 0)", f"{imu_ns[0]} ns")
+    if not path.parent.is_dir():
+        raise InputError("path", "a bag path whose folder exists", f"{str(path)!r} (no folder {str(path.parent)!r})")
     msgs = _Messages(version == "ros2")
     if msgs.is2:
         from rosbags.rosbag2 import StoragePlugin, Writer

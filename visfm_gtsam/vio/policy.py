@@ -318,14 +318,17 @@ class VioPipeline:
         return None
 
 
-def run_vio(imu: ImuData, rig: Rig, frames: list, config: VioConfig = VioConfig(), progress=None) -> VioRun:
-    """Run the pipeline over recorded frames (each with t, cam, point_id, xy, t_obs).
+def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), progress=None) -> VioRun:
+    """Run the pipeline over recorded frames (each with t, cam, point_id, xy, t_obs), in time order.
 
-    progress: optional callable wrapping the frame iterable (e.g. tqdm).
+    frames: a sequence or any iterable of frames (e.g. a :class:`visfm_gtsam.recording.FrameStream`,
+    consumed as it is produced).  progress: optional callable wrapping the frame iterable (e.g. tqdm).
     """
+    from collections.abc import Iterable, Mapping
+
     pipe = VioPipeline(rig, imu, config)
-    if isinstance(frames, (str, bytes)) or not hasattr(frames, "__len__") or not hasattr(frames, "__getitem__"):
-        raise InputError("frames", "a sequence of Frame (t, cam, point_id, xy, t_obs) in time order",
+    if isinstance(frames, (str, bytes, Mapping)) or not isinstance(frames, Iterable):
+        raise InputError("frames", "a sequence or iterable of Frame (t, cam, point_id, xy, t_obs) in time order",
                          describe(frames))
     if progress is not None and not callable(progress):
         raise InputError("progress", "None or a callable wrapping the frame iterable", describe(progress))
