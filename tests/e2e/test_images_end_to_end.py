@@ -59,8 +59,8 @@ def test_init_on_a_rendered_folder_against_ground_truth(flight, capsys):
         r = _json(capsys)
         assert r["status"] == "ok" and r["tracks"] == "frontend"
         s = gt.at(np.array([r["t0"]]))
-        errs.append(velocity_error(np.array(r["v0_imu"]), s.R_w[0].T @ s.v_w[0]))
-    assert max(errs) < 3.0  # percent; measured 0.3-0.9 % (target: median 5 %)
+        errs.append(100.0 * velocity_error(np.array(r["v0_imu"]), s.R_w[0].T @ s.v_w[0]))
+    assert max(errs) < 4.0  # percent; measured 0.64 and 1.60 % (target: median 5 %)
 
 
 def test_track_then_init_on_the_csv_gives_the_same_answer(flight, tmp_path, capsys):
