@@ -62,3 +62,4 @@ smoother:
   zero_velocity_sigma: 0.01
   default_focal: 460.0
 gravity: 9.81
+smoother_tracks: 120

@@ -182,6 +182,34 @@ class FrameStream:
             proc.join(timeout=5.0)
 
 
+def _prefetch(items, depth: int = 3):
+    """Iterate ``items`` with the next ``depth`` produced by a background thread (image decoding --
+    cv2.imread releases the GIL -- overlaps the front end's work on the previous frame)."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    done = object()
+
+    def work():
+        try:
+            for x in items:
+                q.put(("item", x))
+        except BaseException as exc:  # handed to the consumer
+            q.put(("error", exc))
+        q.put(("item", done))
+
+    th = threading.Thread(target=work, daemon=True)
+    th.start()
+    while True:
+        kind, x = q.get()
+        if kind == "error":
+            raise x
+        if x is done:
+            break
+        yield x
+
+
 def _stream_child(spec, frontend, q) -> None:
     """Child process of :class:`FrameStream`: open the source, run the front end, send frames."""
     try:
@@ -194,7 +222,7 @@ def _stream_child(spec, frontend, q) -> None:
             kal, _ = _read_calib(calib, imu_calib)
             rig = d.rig if kal is None else kal.rig
             src = EurocImages(mav0, cameras=names, t0_ns=t0_ns)
-            it = ((t + shift, imgs) for t, imgs in src)
+            it = _prefetch((t + shift, imgs) for t, imgs in src)
             imu, n = d.imu, len(src)
         else:
             _, path, calib, imu_calib = spec
@@ -202,7 +230,7 @@ def _stream_child(spec, frontend, q) -> None:
 
             kal, kimu = _read_calib(calib, imu_calib)
             bag = open_rosbag(path, kal, imu_calib=kimu)
-            rig, imu, it, n = bag.rig, bag.imu, bag.iter_frames(), len(bag.frame_times)
+            rig, imu, it, n = bag.rig, bag.imu, _prefetch(bag.iter_frames()), len(bag.frame_times)
 
         def send(f):
             q.put(("frame", (f.t, np.asarray(f.cam), np.asarray(f.point_id), np.asarray(f.xy), np.asarray(f.t_obs))))
@@ -382,7 +410,7 @@ def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progre
         fs = FrameStream(("euroc", mav0, names, d.t0_ns, shift, calib, imu_calib), rig, d.imu, frontend, len(src))
         return Recording(name=p.name, imu=d.imu, rig=rig, frames=fs, t0_abs=float(d.t0_abs), truth=d.ground_truth,
                          source="euroc", path=p, tracks="frontend", images=src, imu_noise=noise)
-    it = ((t + shift, imgs) for t, imgs in src)
+    it = _prefetch((t + shift, imgs) for t, imgs in src)
     frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src))
     if not frames:
         raise InputError(f"{p}: mav0/cam*/data", "images that give feature tracks", "no tracks")

@@ -87,11 +87,19 @@ class InitPolicyConfig:
 
 @dataclass(frozen=True)
 class VioConfig:
-    """Initialisation policy, smoother and the gravity magnitude (m/s^2) of a VIO run."""
+    """Initialisation policy, smoother and the gravity magnitude (m/s^2) of a VIO run.
+
+    smoother_tracks: after initialisation the smoother gets at most this many tracks of each
+    frame (the oldest ones -- the smallest point ids of camera 0 --, with every camera's
+    observations of them; None: all).  The closed form uses every track; a front end's 200
+    tracks a frame are more than the smoother needs (on a rendered 20 s stereo flight, 120 tracks
+    cost half the smoother's time at the same ATE: scripts/images_end_to_end.py).
+    """
 
     policy: InitPolicyConfig = field(default_factory=InitPolicyConfig)
     smoother: SmootherConfig = field(default_factory=SmootherConfig)
     gravity: float = 9.81
+    smoother_tracks: int | None = 120
 
     def __post_init__(self):
         if not isinstance(self.policy, InitPolicyConfig):
@@ -99,6 +107,7 @@ class VioConfig:
         if not isinstance(self.smoother, SmootherConfig):
             raise InputError("smoother", "a SmootherConfig", describe(self.smoother))
         finite_scalar("gravity", self.gravity, positive=True)
+        check_int("smoother_tracks", self.smoother_tracks, minimum=1, allow_none=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -295,8 +304,8 @@ class VioPipeline:
             zv = self.init.policy == "static" and self._static(frame.t)
             self._frames.append(frame)
             self._frames = self._frames[-200:]
-            return self.smoother.add_frame(frame.t, frame.cam, frame.point_id, frame.xy, frame.t_obs,
-                                           zero_velocity=zv)
+            f = _limit_tracks(frame, self.config.smoother_tracks)
+            return self.smoother.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs, zero_velocity=zv)
         t_start = time.perf_counter()
         self._frames.append(frame)
         self._n_frames += 1
@@ -316,6 +325,18 @@ class VioPipeline:
         if done:
             return self.smoother.estimate()
         return None
+
+
+def _limit_tracks(frame: Frame, n: int | None) -> Frame:
+    """``frame`` with at most ``n`` tracks: the smallest point ids seen by camera 0 (the oldest tracks of
+    a front end, which numbers them in order of birth), all cameras' observations of them."""
+    if n is None:
+        return frame
+    ids0 = np.unique(frame.point_id[frame.cam == 0])
+    if ids0.size <= n:
+        return frame
+    keep = np.isin(frame.point_id, ids0[:n])
+    return Frame(frame.t, frame.cam[keep], frame.point_id[keep], frame.xy[keep], frame.t_obs[keep])
 
 
 def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), progress=None) -> VioRun:
