@@ -34,6 +34,7 @@ __all__ = [
     "ClosedFormResult",
     "observations_from_pixels",
     "undistort_pixels",
+    "fisheye_bearings",
     "distort_normalized",
     "CAMERA_MODELS",
     "Frame",
@@ -308,12 +309,39 @@ class Observations:
         return b / np.linalg.norm(b, axis=1, keepdims=True)
 
 
+def fisheye_bearings(camera: Camera, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit bearings (n, 3) in the camera frame and validity (n,) of pixels uv (n, 2) of an equidistant
+    camera (OpenCV's fisheye model, theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 +
+    k4 theta^8)); rays may pass 90 deg from the axis.  Newton on theta; a pixel is valid where the
+    model inverts (converged, 0 <= theta < pi, monotonic there)."""
+    K = camera.K
+    d = camera.dist if camera.dist is not None else np.zeros(4)
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    yd = (uv[:, 1] - K[1, 2]) / K[1, 1]
+    xd = (uv[:, 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
+    theta_d = np.hypot(xd, yd)
+
+    def f_df(th):
+        t2 = th * th
+        f = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3])))) - theta_d
+        df = 1 + t2 * (3 * d[0] + t2 * (5 * d[1] + t2 * (7 * d[2] + t2 * 9 * d[3])))
+        return f, df
+
+    theta = theta_d.copy()
+    for _ in range(40):
+        f, df = f_df(theta)
+        theta = theta - f / np.where(np.abs(df) < 1e-12, 1e-12, df)
+    res, df = f_df(theta)
+    ok = (np.abs(res) < 1e-9) & (theta >= 0) & (theta < np.pi) & (df > 0)
+    s = np.where(theta_d > 1e-15, np.sin(theta) / np.where(theta_d > 1e-15, theta_d, 1.0), 1.0)
+    return np.stack([xd * s, yd * s, np.cos(theta)], axis=-1), ok
+
+
 def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:
     """Undistorted normalized coordinates (n, 2) of distorted pixels uv (n, 2) of ``camera``.
 
-    radtan: ``cv2.undistortPoints`` iterated to 1e-12.  equidistant (OpenCV's fisheye
-    model, theta_d = theta (1 + k1 theta^2 + k2 theta^4 + k3 theta^6 + k4 theta^8)):
-    Newton on theta, agreeing with ``cv2.fisheye.distortPoints`` to ~1e-13 px.  An
+    radtan: ``cv2.undistortPoints`` iterated to 1e-12.  equidistant: :func:`fisheye_bearings`
+    (Newton on the ray angle), agreeing with ``cv2.fisheye.distortPoints`` to ~1e-13 px.  An
     equidistant pixel whose ray is 90 deg or more from the optical axis has no
     normalized coordinates: it comes back as NaN, and callers must reject it
     (``observations_from_pixels`` raises InputError).
@@ -327,21 +355,10 @@ def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:
         return np.zeros((0, 2))
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
     if camera.model == "equidistant":
-        dist = camera.dist if camera.dist is not None else np.zeros(4)
-        # Ray angle theta from the distorted radius: theta_d = theta (1 + k1 theta^2 + ...).
-        K = camera.K
-        xd = (pts[:, 0, 0] - K[0, 2] - K[0, 1] / K[1, 1] * (pts[:, 0, 1] - K[1, 2])) / K[0, 0]
-        yd = (pts[:, 0, 1] - K[1, 2]) / K[1, 1]
-        theta_d = np.hypot(xd, yd)
-        theta = theta_d.copy()
-        for _ in range(30):
-            t2 = theta * theta
-            f = theta * (1 + t2 * (dist[0] + t2 * (dist[1] + t2 * (dist[2] + t2 * dist[3])))) - theta_d
-            df = 1 + t2 * (3 * dist[0] + t2 * (5 * dist[1] + t2 * (7 * dist[2] + t2 * 9 * dist[3])))
-            theta = theta - f / np.where(np.abs(df) < 1e-12, 1e-12, df)
-        scale = np.where(theta_d > 1e-12, np.tan(np.clip(theta, 0, None)) / np.where(theta_d > 1e-12, theta_d, 1), 1.0)
-        xy = np.stack([xd * scale, yd * scale], axis=-1)
-        xy[theta >= np.pi / 2 - 1e-6] = np.nan
+        bearings, ok = fisheye_bearings(camera, pts.reshape(-1, 2))
+        ok &= bearings[:, 2] > np.cos(np.pi / 2 - 1e-6)
+        xy = np.full((bearings.shape[0], 2), np.nan)
+        xy[ok] = bearings[ok, :2] / bearings[ok, 2:3]
         return xy
     dist = camera.dist if camera.dist is not None else np.zeros(4)
     return cv2.undistortPoints(pts, camera.K, dist, criteria=crit).reshape(-1, 2)

@@ -50,7 +50,7 @@ import numpy as np
 
 from .._checks import describe, finite_scalar, float_array
 from ..errors import InputError
-from ..types import Camera, Rig, distort_normalized, undistort_pixels
+from ..types import Camera, Rig, distort_normalized, fisheye_bearings, undistort_pixels
 from .trajectory import Trajectory
 
 __all__ = ["TEXTURE_KINDS", "Scene", "RenderConfig", "Frame", "Renderer", "make_room_scene", "make_texture",
@@ -454,28 +454,6 @@ def _shade(scene: Scene, h, d, t, face, pix_angle) -> np.ndarray:
 # ------------------------------------------------------------------------ camera
 
 
-def _equidistant_bearings(cam: Camera, uv: np.ndarray):
-    """Unit bearings (n, 3) and validity (n,) of pixels of an equidistant camera (rays may pass 90 deg)."""
-    K = cam.K
-    d = cam.dist if cam.dist is not None else np.zeros(4)
-    yd = (uv[:, 1] - K[1, 2]) / K[1, 1]
-    xd = (uv[:, 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
-    theta_d = np.hypot(xd, yd)
-    theta = theta_d.copy()
-    for _ in range(40):
-        t2 = theta * theta
-        f = theta * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3])))) - theta_d
-        df = 1 + t2 * (3 * d[0] + t2 * (5 * d[1] + t2 * (7 * d[2] + t2 * 9 * d[3])))
-        theta = theta - f / np.where(np.abs(df) < 1e-12, 1e-12, df)
-    t2 = theta * theta
-    res = theta * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3])))) - theta_d
-    df = 1 + t2 * (3 * d[0] + t2 * (5 * d[1] + t2 * (7 * d[2] + t2 * 9 * d[3])))
-    ok = (np.abs(res) < 1e-9) & (theta >= 0) & (theta < np.pi) & (df > 0)
-    s = np.where(theta_d > 1e-15, np.sin(theta) / np.where(theta_d > 1e-15, theta_d, 1.0), 1.0)
-    b = np.stack([xd * s, yd * s, np.cos(theta)], axis=-1)
-    return b, ok
-
-
 def _project_camera(cam: Camera, X_c: np.ndarray, limit: float):
     """Pixels (n, 2) and validity (n,) of camera-frame points X_c (n, 3).
 
@@ -505,7 +483,7 @@ def _bearings(cam: Camera, uv: np.ndarray):
     """Unit bearings (n, 3) float64 and validity (n,) of pixels uv (n, 2); checked by re-projection."""
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
     if cam.model == "equidistant":
-        b, ok = _equidistant_bearings(cam, uv)
+        b, ok = fisheye_bearings(cam, uv)
         limit = np.inf
     else:
         xy = undistort_pixels(cam, uv)
