@@ -59,6 +59,24 @@ def test_readme_python_example_runs():
     assert sm.covariance()["pose"].shape == (6, 6) and len(sm.keyframe_states()) > 3
 
 
+def test_readme_python_examples_run_verbatim_on_the_embedded_real_data():
+    """Every ```python block of the README, executed in order in one namespace, on the real data."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) >= 3
+    ns: dict = {}
+    for i, code in enumerate(blocks):
+        exec(compile(code, f"README.md python block {i + 1}", "exec"), ns)
+    out, rr, traj, rows = ns["out"], ns["rr"], ns["traj"], ns["rows"]
+    assert out.ok and out.status == "ok"  # initialise_window at t0 = 12 s
+    assert rr.ok and rr.converged  # refine(window, seed) with the default RefineConfig; measured 26 iterations
+    assert abs(np.linalg.norm(out.g0) - 9.81) < 1e-9
+    assert len(traj) > 20 and np.all(np.isfinite(rows)) and rows[0, 0] > 1.4e9  # dataset clock
+
+
 def test_raise_for_status_turns_a_status_into_an_exception():
     import pickle
 
