@@ -37,11 +37,16 @@ __all__ = [
     "fisheye_bearings",
     "distort_normalized",
     "CAMERA_MODELS",
+    "DEFAULT_FOCAL_PX",
     "Frame",
     "frames_from_observations",
     "observations_from_frames",
 ]
 
+
+#: Focal length assumed for a camera without intrinsics (px), wherever angles are converted to pixel
+#: equivalents (outlier thresholds, projection noise): the EuRoC / VGA cameras' ~460 px.
+DEFAULT_FOCAL_PX = 460.0
 
 #: Lens models of :class:`Camera` (``Camera.model``).
 CAMERA_MODELS = ("radtan", "equidistant")

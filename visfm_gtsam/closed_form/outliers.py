@@ -71,7 +71,7 @@ import numpy as np
 from .._checks import describe, finite_scalar
 from ..backend import resolve
 from ..errors import InputError
-from ..types import ClosedFormResult, Status, Window
+from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, Status, Window
 from .common import Prepared, camera_positions, check_common_args, inv_sym3, make_kinematics, prepare
 from .gates import NO_GATES, QualityGates
 from .solvers import SolverSpec
@@ -106,7 +106,7 @@ class OutlierConfig:
 
     n_sigma: float = 3.5
     floor_px: float = 2.0
-    focal_px: float = 500.0
+    focal_px: float = DEFAULT_FOCAL_PX
     max_iterations: int = 5
     min_track_inlier_fraction: float = 0.5
     max_outlier_fraction: float = 0.5
@@ -352,7 +352,7 @@ def _z(res: ClosedFormResult):
 
 
 def angular_errors(window: Window, result: ClosedFormResult, *, kinematics=None, gyro_bias=None,
-                   focal_px: float = 500.0, backend: str | None = None) -> np.ndarray:
+                   focal_px: float = DEFAULT_FOCAL_PX, backend: str | None = None) -> np.ndarray:
     """Angular reprojection error (N,) of every observation against a result, in pixel equivalents.
 
     The camera poses follow from the result's v0, g0, acc_bias and the IMU

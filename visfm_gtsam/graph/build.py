@@ -53,7 +53,7 @@ from .._checks import check_bool, check_int, describe, finite_scalar, float_arra
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..lie import so3_exp
-from ..types import ClosedFormResult, ImuData, Window
+from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, ImuData, Window
 
 __all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
            "preintegrate", "make_preintegration_params", "check_bool", "check_landmark_ids"]
@@ -102,7 +102,7 @@ class GraphConfig:
     tilt_sigma: float = 1.0
     min_track_length: int = 2
     min_parallax_deg: float = 0.0
-    default_focal: float = 460.0
+    default_focal: float = DEFAULT_FOCAL_PX
     include: np.ndarray | None = None
 
     def __post_init__(self):
@@ -171,10 +171,10 @@ def gravity_aligned_rotation(g0: np.ndarray) -> np.ndarray:
 
 def projection_noises(rig, pixel_sigma: float, cauchy_k: float | None, default_focal: float) -> list:
     """Per camera: ``Robust(Cauchy(k), Isotropic(2, pixel_sigma / fx))`` for normalized-plane measurements
-    (plain isotropic when ``cauchy_k`` is None); fx from K, else ``default_focal``."""
+    (plain isotropic when ``cauchy_k`` is None); f = Camera.focal_px, else ``default_focal``."""
     out = []
     for cam in rig.cameras:
-        fx = float(cam.K[0, 0]) if cam.K is not None else default_focal
+        fx = cam.focal_or(default_focal)
         base = gtsam.noiseModel.Isotropic.Sigma(2, pixel_sigma / fx)
         out.append(base if cauchy_k is None else
                    gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(cauchy_k), base))
