@@ -5,7 +5,7 @@ Recipe:
 1. Synthetic: a textured plane 3 m away seen by a 752x480 EuRoC-like rig (radtan
    distortion, 11 cm baseline) under constant rotation (0.1, 0.4, 0.05) rad/s and
    velocity (0.4, 0.1, 0.2) m/s at 20 Hz; exact correspondences by ray casting
-   (:mod:`visfm_gtsam.frontend.synthetic`); images rendered before timing.
+   (:mod:`visfm_gtsam.sim.planar`); images rendered before timing.
 2. Real: the EuRoC folder ``--euroc`` (default tests/data/euroc_v101_static), its
    calibration and IMU; accuracy there is the frame-to-frame motion (the
    platform is at rest) and the stereo epipolar distance.
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from visfm_gtsam.frontend import FeatureTracker, FrontendConfig, epipolar_distance_px, relative_pose
-from visfm_gtsam.frontend.synthetic import PlanarScene, constant_twist, constant_twist_imu, random_texture
+from visfm_gtsam.sim.planar import PlanarScene, constant_twist, constant_twist_imu, random_texture
 from visfm_gtsam.types import Camera, Rig, undistort_pixels
 
 K = np.array([[458.654, 0, 367.215], [0, 457.296, 248.375], [0, 0, 1.0]])

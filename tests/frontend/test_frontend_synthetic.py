@@ -1,4 +1,4 @@
-"""Front end on images of a textured plane with exact correspondences (visfm_gtsam.frontend.synthetic).
+"""Front end on images of a textured plane with exact correspondences (visfm_gtsam.sim.planar).
 
 Measured values (seeded) are written next to each assertion; thresholds are 2-3x them.
 """
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from visfm_gtsam.frontend import FeatureTracker, FrontendConfig, rotation_ransac, track_sequence
-from visfm_gtsam.frontend.synthetic import PlanarScene, constant_twist, constant_twist_imu, random_texture
+from visfm_gtsam.sim.planar import PlanarScene, constant_twist, constant_twist_imu, random_texture
 from visfm_gtsam.types import Camera, Observations, Rig, undistort_pixels
 
 K = np.array([[458.6, 0, 367.2], [0, 457.3, 248.4], [0, 0, 1.0]])

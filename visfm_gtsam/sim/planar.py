@@ -24,7 +24,11 @@ import numpy as np
 from ..errors import InputError
 from ..lie import so3_exp
 from ..types import ImuData, Rig, distort_normalized, undistort_pixels
-from .geometry import homogeneous
+
+
+def _rays_z1(xy: np.ndarray) -> np.ndarray:
+    """(n, 2) normalized coordinates -> (n, 3) rays with z = 1."""
+    return np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1)
 
 __all__ = ["random_texture", "PlanarScene", "constant_twist", "constant_twist_imu"]
 
@@ -85,7 +89,7 @@ class PlanarScene:
         for c in rig.cameras:
             v, u = np.mgrid[0:c.height, 0:c.width]
             uv = np.stack([u.ravel(), v.ravel()], axis=1).astype(np.float64)
-            self._rays.append(homogeneous(undistort_pixels(c, uv)).reshape(c.height, c.width, 3))
+            self._rays.append(_rays_z1(undistort_pixels(c, uv)).reshape(c.height, c.width, 3))
 
     def _cam_pose(self, cam: int, w_R_b, w_p_b):
         c = self.rig.cameras[cam]
@@ -126,7 +130,7 @@ class PlanarScene:
         uv_a = np.asarray(uv_a, dtype=float).reshape(-1, 2)
         ca, cb = self.rig.cameras[cam_a], self.rig.cameras[cam_b]
         w_R_c, w_p_c = self._row_poses(cam_a, t_a, uv_a[:, 1], pose)
-        X = self._hit(homogeneous(undistort_pixels(ca, uv_a)), w_R_c, w_p_c)
+        X = self._hit(_rays_z1(undistort_pixels(ca, uv_a)), w_R_c, w_p_c)
         rows = np.full(uv_a.shape[0], 0.5 * cb.height)
         uv_b = np.full_like(uv_a, np.nan)
         for _ in range(iterations if cb.row_time > 0 else 1):
