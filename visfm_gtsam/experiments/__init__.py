@@ -12,6 +12,7 @@ and meta.json (:mod:`.runner`).  Run them with ``visfm experiment NAME`` or
 ``noise_sweep_bias``       Fig. 2 with an accelerometer bias, 9x9 solvers
 ``integration_time_bias``  Fig. 3 with an accelerometer bias, 9x9 solvers
 ``timing``                 Table II: p2o vs o2o time, 5 and 7 stereo frames
+``rendered``               Table I / Fig. 5: front-end tracks on rendered images
 =========================  ==================================================
 """
 
@@ -25,6 +26,8 @@ from .accuracy import (ACCURACY_COLUMNS, IntegrationTimeConfig, NoiseSweepConfig
                        execute_accuracy, report_accuracy)
 from ..config import apply_overrides, dump_yaml, from_mapping, load_config, to_mapping
 from .refinement import LM_COLUMNS, LmIterationsConfig, execute_lm, lm_tasks, report_lm
+from .rendered import (RENDERED_COLUMNS, RenderedConfig, describe_rendered, execute_rendered, rendered_tasks,
+                       report_rendered)
 from .runner import Experiment, RunResult, read_results, run_experiment
 from .timing import TIMING_COLUMNS, TimingConfig, execute_timing, report_timing, timing_tasks
 
@@ -62,6 +65,9 @@ EXPERIMENTS: dict[str, Experiment] = {e.name: e for e in (
     Experiment(name="lm_iterations", title="Fig. 4: errors per LM iteration", config_cls=LmIterationsConfig,
                defaults=LmIterationsConfig, tasks=lm_tasks, execute=execute_lm, columns=LM_COLUMNS,
                report=report_lm, describe=describe_windows),
+    Experiment(name="rendered", title="Table I / Fig. 5: closed forms on front-end tracks of rendered sequences",
+               config_cls=RenderedConfig, defaults=RenderedConfig, tasks=rendered_tasks, execute=execute_rendered,
+               columns=RENDERED_COLUMNS, report=report_rendered, describe=describe_rendered),
 )}
 
 
