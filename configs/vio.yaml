@@ -38,6 +38,8 @@ policy:
   static_acc_std: 0.08
   static_gyro_std: 0.01
   static_px: 1.0
+  static_min_tracks: 10
+  static_vibration_acc_std: 0.3
   max_attempts: null
 smoother:
   imu: {gyro_noise_density: 0.00016968, acc_noise_density: 0.002, gyro_random_walk: 1.9393e-05, acc_random_walk: 0.003,
@@ -61,5 +63,7 @@ smoother:
   extra_updates: 1
   zero_velocity_sigma: 0.01
   default_focal: 460.0
+  lag: 5.0
+  lag_keyframes: null
 gravity: 9.81
 smoother_tracks: 120

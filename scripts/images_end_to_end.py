@@ -37,7 +37,7 @@ from visfm_gtsam.sim.rendered import render_sequence
 SCENES = {
     "flight": dict(motion="flight", seed=3, room_size=(8.0, 6.0, 3.0), texture="mixed"),
     "walking": dict(motion="walking", seed=21, room_size=(12.0, 9.0, 3.5), texture=("bricks", "noise", "rects")),
-    "head": dict(motion="head", seed=8, room_size=(6.0, 5.0, 2.8), texture=("blobs", "checker", "noise")),
+    "head": dict(motion="head", seed=8, room_size=(7.0, 6.0, 2.8), texture=("blobs", "checker", "noise")),
     "running": dict(motion="running", seed=13, room_size=(10.0, 7.0, 3.0), texture="mixed"),
 }
 

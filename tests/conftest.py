@@ -1,11 +1,22 @@
-"""Shared fixtures: seeded synthetic scenes in the paper's set-up."""
+"""Shared fixtures: seeded synthetic scenes in the paper's set-up, and the compute backend.
 
+Backend: the suite never depends on numba's cache state.  ``VISFM_BACKEND``
+defaults to ``numpy`` for the whole session (set it to ``numba`` to run every
+test on the compiled kernels); accuracy tests take the ``backend`` fixture,
+which runs them once per backend and checks that the backend asked for is the
+one the library resolves.
+"""
+
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory
+os.environ.setdefault("VISFM_BACKEND", "numpy")
+
+from visfm_gtsam.backend import numba_available, resolve  # noqa: E402
+from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory  # noqa: E402
 
 #: The repository root, the test data folder and the EuRoC V1_02 sample (real IMU + ground truth).
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,3 +40,16 @@ def stereo_seq():
 @pytest.fixture(scope="session")
 def mono_seq():
     return make_sequence(stereo=False)
+
+
+BACKENDS = [pytest.param("numpy", id="numpy"),
+            pytest.param("numba", id="numba", marks=pytest.mark.skipif(not numba_available(),
+                                                                       reason="numba not installed"))]
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request, monkeypatch):
+    """Run the test on the numpy reference and on the compiled kernels (``VISFM_BACKEND`` for its duration)."""
+    monkeypatch.setenv("VISFM_BACKEND", request.param)
+    assert resolve(None) == request.param
+    return request.param

@@ -27,7 +27,7 @@ def _errors(rate, t_query):
     return rot_err, np.linalg.norm(p - p_true, axis=1).max()
 
 
-def test_second_order_convergence_between_samples():
+def test_second_order_convergence_between_samples(backend):
     # query times deliberately off the IMU grid (rolling-shutter rows)
     tq = np.linspace(T0, T1, 37) + 0.00031
     tq = tq[tq <= T1]
@@ -35,10 +35,13 @@ def test_second_order_convergence_between_samples():
     for (r_a, p_a), (r_b, p_b) in zip(errs, errs[1:]):
         assert r_a / r_b > 3.5, errs
         assert p_a / p_b > 3.5, errs
-    assert errs[-1][1] < 2e-5  # metres over 0.4 s at 800 Hz
+    # measured (seed 3, both backends): rotation 4.8e-6, 1.2e-6, 3.0e-7 rad; position 4.0e-5, 9.9e-6, 2.5e-6 m
+    # at 200, 400, 800 Hz (ratios 4.0)
+    assert errs[0][0] < 1.2e-5 and errs[-1][0] < 7.5e-7, errs
+    assert errs[0][1] < 1e-4 and errs[-1][1] < 6e-6, errs  # metres over 0.4 s
 
 
-def test_literal_rectangle_rule_would_be_worse():
+def test_literal_rectangle_rule_would_be_worse(backend):
     """The second-order scheme beats eq. (3) read literally by orders of magnitude."""
     traj = walking_trajectory(np.random.default_rng(3))
     rate = 200.0
@@ -65,7 +68,8 @@ def test_literal_rectangle_rule_would_be_worse():
     kin_exact = ImuKinematics(imu, ts[0], ts[-1])
     err_second = np.linalg.norm(base + kin_exact.at([ts[-1]]).S[0] - p_true)
     err_rect = np.linalg.norm(base + S_rect - p_true)
-    assert err_second * 20 < err_rect
+    # measured: 4.2e-5 m against 2.8e-3 m for the rectangle rule (66x)
+    assert err_second < 1e-4 and err_second * 20 < err_rect, (err_second, err_rect)
 
 
 def test_grid_nodes_and_continuity():

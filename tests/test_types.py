@@ -73,6 +73,16 @@ def test_bearings_must_be_unit_nonzero_and_in_front():
     (dict(T_imu_cam=np.diag([2, 1, 1, 1.0])), "camera.T_imu_cam", "rigid"),
     (dict(T_imu_cam=np.r_[np.eye(4)[:3], [[0, 0, 1, 1]]]), "camera.T_imu_cam", "last row"),
     (dict(K=np.diag([-400, 400, 1.0])), "camera.K", "fx, fy > 0"),
+    (dict(K=np.diag([400, -400, 1.0])), "camera.K", "fx, fy > 0"),
+    (dict(K=np.diag([400, 400, 2.0])), "camera.K", "K[2,2] = 1"),
+    (dict(K=np.array([[400, 0, 320], [5, 400, 240], [0, 0, 1.0]])), "camera.K", "upper-triangular"),
+    (dict(K=np.array([[400, 0, 320], [0, 400, 240], [1e-3, 0, 1.0]])), "camera.K", "upper-triangular"),
+    (dict(K=np.array([[400, 0, 320], [0, 400, 240], [0, 0.5, 1.0]])), "camera.K", "upper-triangular"),
+    (dict(K=np.eye(2)), "camera.K", "shape (3, 3)"),
+    (dict(K=np.full((3, 3), np.nan)), "camera.K", "finite"),
+    (dict(T_imu_cam=np.full((4, 4), np.inf)), "camera.T_imu_cam", "finite"),
+    (dict(model="pinhole"), "camera.model", "one of"),
+    (dict(model="equidistant", dist=np.zeros(5)), "camera.dist", "4 equidistant"),
     (dict(dist=np.zeros(3)), "camera.dist", "4, 5, 8, 12 or 14"),
     (dict(width=0), "camera.width", "positive integer"),
     (dict(height=480.5), "camera.height", "positive integer"),
@@ -84,6 +94,12 @@ def test_camera_bad_fields(kw, field, text):
     with pytest.raises(InputError) as e:
         Camera(**d)
     assert e.value.field == field and text in str(e.value), str(e.value)
+
+
+def test_camera_valid_intrinsics_are_kept():
+    K = np.array([[400.0, 0.5, 320.0], [0.0, 410.0, 240.0], [0.0, 0.0, 1.0]])   # skew is allowed
+    cam = Camera(np.eye(4), K=K, dist=np.zeros(5), width=640, height=480, row_time=2e-5)
+    assert np.array_equal(cam.K, K) and cam.focal_px == 405.0 and cam.rolling_shutter
 
 
 def test_rig_bad_fields():
@@ -99,26 +115,38 @@ def _window(**kw):
     return Window(**d)
 
 
-def test_window_bad_fields():
-    assert _window().t0 == 0.1
-    with pytest.raises(InputError, match=r"obs.cam: expected camera indices in \[0, 0\]"):
-        _window(obs=Observations(**obs_ok(cam=np.array([0, 1, 0, 0]))))
-    with pytest.raises(InputError, match="window.imu.t: expected IMU samples covering"):
-        _window(obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.7, 0.7]))))
-    with pytest.raises(InputError, match="window.t0"):
-        _window(t0=0.15)
-    with pytest.raises(InputError, match="tracks of at least 2"):
-        _window(obs=Observations(**obs_ok(point_id=np.array([1, 2, 1, 3]))))
-    with pytest.raises(InputError, match="at most one observation per"):
-        _window(obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.1, 0.2]), point_id=np.array([1, 2, 1, 2]))))
+def _gappy_imu():
     t = np.r_[np.arange(20) * 0.01, 0.5 + np.arange(20) * 0.01]
-    imu = ImuData(t, np.zeros((40, 3)), np.tile([0, 0, 9.81], (40, 1)))
-    with pytest.raises(InputError, match="gap"):
-        _window(imu=imu, obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.6, 0.6]))))
-    with pytest.raises(InputError, match="window.imu"):
-        _window(imu="imu")
-    with pytest.raises(InputError, match="window.max_imu_gap"):
-        _window(max_imu_gap=-1.0)
+    return ImuData(t, np.zeros((40, 3)), np.tile([0, 0, 9.81], (40, 1)))
+
+
+@pytest.mark.parametrize("kw, field, text", [
+    (lambda: dict(obs=Observations(**obs_ok(cam=np.array([0, 1, 0, 0])))), "obs.cam",
+     r"camera indices in [0, 0]"),
+    (lambda: dict(obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.7, 0.7])))), "window.imu.t",
+     "IMU samples covering"),
+    (lambda: dict(t0=0.15), "window.t0", "earliest observation time"),
+    (lambda: dict(t0=float("nan")), "window.t0", "finite"),
+    (lambda: dict(obs=Observations(**obs_ok(point_id=np.array([1, 2, 1, 3])))), "obs.point_id", "tracks of at least 2"),
+    (lambda: dict(obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.1, 0.2]), point_id=np.array([1, 2, 1, 2])))),
+     "obs", "at most one observation per"),
+    (lambda: dict(imu=_gappy_imu(), obs=Observations(**obs_ok(t=np.array([0.1, 0.1, 0.6, 0.6])))), "window.imu.t",
+     "gap"),
+    (lambda: dict(imu="imu"), "window.imu", "an ImuData"),
+    (lambda: dict(rig=[Camera(np.eye(4))]), "window.rig", "a Rig"),
+    (lambda: dict(obs="obs"), "window.obs", "an Observations"),
+    (lambda: dict(max_imu_gap=-1.0), "window.max_imu_gap", "positive"),
+])
+def test_window_bad_fields(kw, field, text):
+    with pytest.raises(InputError) as e:
+        _window(**kw())
+    assert e.value.field == field and text in str(e.value), str(e.value)
+
+
+def test_window_defaults():
+    w = _window()
+    assert w.t0 == 0.1 and w.t_end == 0.2 and np.array_equal(w.frame_times, [0.1, 0.2])
+    assert _window(rig=Camera(np.eye(4))).rig[0].T_imu_cam.shape == (4, 4)   # a single Camera is a rig
 
 
 def test_solver_bad_arguments():

@@ -6,18 +6,23 @@ arithmetic in compiled loops (one pass over the observations, no temporaries);
 both agree to ~1e-9 (1e-7 on the ill-conditioned biased model; tested).
 
 Resolution order: the ``backend=`` argument, then the ``VISFM_BACKEND``
-environment variable, then automatic:
+environment variable, then automatic.  The automatic choice is made once per
+process, at the first call that needs it, and never changes afterwards (so
+what a process computes does not depend on how fast a compiler ran):
 
 * numba's on-disk cache already holds the compiled kernels (any run after the
   first): ``"numba"``;
-* the cache is cold (the first run after an install): the kernels are compiled
-  by a background process (a few seconds, on the other core) while this
-  process keeps using ``"numpy"``; once that process has finished, calls switch
-  to ``"numba"``, loading the kernels from the cache;
+* the cache is cold (the first run after an install): ``"numpy"`` for the whole
+  process, while a background process compiles the kernels (a few seconds, on
+  the other core) into the cache, so that the next process starts on
+  ``"numba"``;
 * numba not importable: ``"numpy"``.
 
 :func:`visfm_gtsam.warmup.warm_up` compiles (or loads) the kernels in this process, now
-(it runs the solvers, a layer above this module, so it lives there).
+(it runs the solvers, a layer above this module, so it lives there); called before
+the first automatic resolution it fixes the automatic choice to ``"numba"``.
+Tests and benchmarks that compare backends pass ``backend=`` or set
+``VISFM_BACKEND`` instead of relying on the automatic choice.
 """
 
 from __future__ import annotations
@@ -63,31 +68,26 @@ def kernels_cached() -> bool | None:
 
 
 def _auto_backend() -> str:
+    """The automatic backend of this process: decided at the first call, then fixed (see the module doc)."""
     global _auto, _warm_proc
     if _auto is not None:
-        return _auto
-    if _warm_proc is not None:
-        if _warm_proc.poll() is None:
-            return "numpy"
-        ok = _warm_proc.returncode == 0
-        _warm_proc = None
-        _auto = "numba" if ok else "numpy"
         return _auto
     cached = kernels_cached()
     if cached is None or cached:
         _auto = "numba"
         return _auto
-    # run from the folder that holds this very package, so that the child imports the same files
-    # (numba keys its cache by the module's path) and not e.g. a source tree in the current directory
+    _auto = "numpy"
+    # compile for the next process; run from the folder that holds this very package, so that the child
+    # imports the same files (numba keys its cache by the module's path) and not e.g. a source tree in the
+    # current directory
     root = Path(__file__).resolve().parent.parent
     try:
         _warm_proc = subprocess.Popen([sys.executable, "-c", "from visfm_gtsam.warmup import warm_up; warm_up()"],
                                       cwd=root, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL)
-    except OSError:  # pragma: no cover - no subprocesses here: compile in-process on first use
-        _auto = "numba"
-        return _auto
-    return "numpy"
+    except OSError:  # pragma: no cover - no subprocesses here: the next process compiles on first use
+        _warm_proc = None
+    return _auto
 
 
 def resolve(backend: str | None) -> str:
@@ -108,8 +108,9 @@ def resolve(backend: str | None) -> str:
 
 
 def mark_warm() -> None:
-    """Record that the kernels are compiled in this process (called by ``warmup.warm_up``):
-    automatic resolution then answers "numba" unless a background build is still running."""
+    """Record that the kernels are compiled in this process (called by ``warmup.warm_up``): if the
+    automatic backend has not been decided yet, it is ``"numba"`` from now on; a decision already
+    taken is kept (the automatic backend never changes within a process)."""
     global _auto
-    if numba_available() and _warm_proc is None:
+    if numba_available() and _auto is None:
         _auto = "numba"

@@ -96,3 +96,21 @@ def test_vio_bad_override_is_exit_2(capsys):
     assert main(["vio", "--set", "smoother.kf_max_dt=-1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "kf_max_dt" in err[0]
+
+
+@pytest.mark.parametrize("argv, code", [
+    (["--help"], 0),                                   # help: exit 0, usage on stdout
+    (["init", "--t0", "abc"], 2),                      # argparse refusal
+    (["init", "--t0", "100"], 2),                      # InputError from the library: a caller mistake
+    (["bogus"], 2),
+])
+def test_exit_codes_cross_the_process_boundary(argv, code):
+    """The process exit status is main()'s return value: 0 success/help, 2 caller error (one stderr line)."""
+    code_py = "import sys; from visfm_gtsam.cli import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run([sys.executable, "-c", code_py, *argv], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == code, (r.returncode, r.stderr)
+    err = r.stderr.strip().splitlines()
+    if code == 0:
+        assert "usage" in r.stdout and not err
+    else:
+        assert len(err) == 1 and err[0].startswith("visfm: error:") and "Traceback" not in r.stderr

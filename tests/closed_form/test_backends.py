@@ -50,3 +50,53 @@ def test_kinematics_backends_agree():
 def test_unknown_backend_is_an_input_error():
     with pytest.raises(InputError, match="backend"):
         resolve("fortran")
+
+
+class _FakeCompile:
+    """Stands in for the background compilation process: finishes when told to."""
+
+    def __init__(self, *args, **kwargs):
+        self.returncode = None
+
+    def poll(self):
+        return self.returncode
+
+
+def test_automatic_backend_is_decided_once_per_process(monkeypatch):
+    """Cold cache: numpy for the whole process, even after the background compilation has finished."""
+    from visfm_gtsam import backend as be
+
+    started = []
+
+    def fake_popen(*args, **kwargs):
+        started.append(_FakeCompile())
+        return started[-1]
+
+    monkeypatch.delenv("VISFM_BACKEND", raising=False)
+    monkeypatch.setattr(be, "_auto", None)
+    monkeypatch.setattr(be, "_warm_proc", None)
+    monkeypatch.setattr(be, "kernels_cached", lambda: False)
+    monkeypatch.setattr(be.subprocess, "Popen", fake_popen)
+    assert resolve(None) == "numpy" and len(started) == 1   # compiles for the next process
+    started[0].returncode = 0                              # ... which has now finished
+    monkeypatch.setattr(be, "kernels_cached", lambda: True)
+    assert [resolve(None) for _ in range(3)] == ["numpy"] * 3 and len(started) == 1
+    be.mark_warm()                                         # a decision already taken is kept
+    assert resolve(None) == "numpy"
+    # an explicit choice and the environment variable still win
+    assert resolve("numba") == "numba"
+    monkeypatch.setenv("VISFM_BACKEND", "numba")
+    assert resolve(None) == "numba"
+
+
+def test_warm_cache_decides_numba_and_warm_up_before_any_call_too(monkeypatch):
+    from visfm_gtsam import backend as be
+
+    monkeypatch.delenv("VISFM_BACKEND", raising=False)
+    monkeypatch.setattr(be, "_auto", None)
+    monkeypatch.setattr(be, "kernels_cached", lambda: True)
+    assert resolve(None) == "numba"
+    monkeypatch.setattr(be, "_auto", None)
+    be.mark_warm()
+    monkeypatch.setattr(be, "kernels_cached", lambda: False)
+    assert resolve(None) == "numba"

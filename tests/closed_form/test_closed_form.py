@@ -47,13 +47,15 @@ def test_exact_kinematics_recover_state_to_machine_precision(solver, stereo, acc
 # -------------------------------------------------------------- integration order
 
 
-def test_velocity_error_is_second_order_in_imu_rate():
+def test_velocity_error_is_second_order_in_imu_rate(backend):
     errs = []
     for rate in (200.0, 400.0, 800.0):
         seq = make_sequence(seed=11, imu_rate=rate)
         sw = seq.window(40, 5, 3, rng=np.random.default_rng(1))
         errs.append(velocity_error(solve_p2o(sw.window).v0, sw.truth.v0))
+    # seed 11, both backends: 2.02e-4, 5.03e-5, 1.26e-5 (ratios 4.02, 3.99: second order)
     assert errs[0] / errs[1] >= 3.0 and errs[1] / errs[2] >= 3.0, errs
+    assert errs[0] < 5e-4 and errs[2] < 3e-5, errs
 
 
 # ------------------------------------------------------------ noise-free accuracy
@@ -68,7 +70,7 @@ CASES = {
 
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize("solver", SOLVERS, ids=["p2o", "o2o"])
-def test_noise_free_200hz_accuracy(case, solver):
+def test_noise_free_200hz_accuracy(case, solver, backend):
     kw = CASES[case]
     seq = make_sequence(seed=21, imu_rate=200.0, **kw)
     mono = not kw["stereo"]
@@ -79,12 +81,16 @@ def test_noise_free_200hz_accuracy(case, solver):
         assert res.ok, res.reason
         ve, ge, pe = errors(res, sw.truth)
         worst = [max(worst[0], ve), max(worst[1], ge), max(worst[2], float(np.mean(pe)))]
-    assert worst[0] < 0.005, worst
-    assert worst[1] < 0.1, worst
-    assert worst[2] < (0.002 if mono else 0.0005), worst
+    # worst of the 3 windows (seed 21), over p2o/o2o, global/rolling shutter and both backends:
+    # stereo 4.05e-4 rel. velocity, 0.0069 deg, 1.81e-4 rel. point error;
+    # mono   1.31e-3,               0.0115 deg, 1.34e-3
+    bound = (3e-3, 0.025, 3.2e-3) if mono else (1e-3, 0.015, 4.5e-4)
+    assert worst[0] < bound[0], worst
+    assert worst[1] < bound[1], worst
+    assert worst[2] < bound[2], worst
 
 
-def test_rolling_shutter_row_times_matter():
+def test_rolling_shutter_row_times_matter(backend):
     """Treating a rolling-shutter rig as global shutter costs accuracy; modelling it restores it."""
     seq = make_sequence(seed=21, imu_rate=800.0, row_time=0.010 / 480)
     sw = seq.window(35, 5, 3, rng=np.random.default_rng(3))
@@ -92,11 +98,12 @@ def test_rolling_shutter_row_times_matter():
     gs = sw.window.with_obs(Observations(obs.frame_t, obs.cam, obs.point_id, obs.xy, obs.frame_t))
     e_rs = velocity_error(solve_p2o(sw.window).v0, sw.truth.v0)
     e_gs = velocity_error(solve_p2o(gs, gates=NO_GATES).v0, sw.truth.v0)
-    assert e_rs < 0.001 and e_gs > 10 * e_rs
+    # seed 21: 2.1e-5 modelled, 0.088 treated as global shutter
+    assert e_rs < 5e-5 and e_gs > 0.03 and e_gs > 10 * e_rs, (e_rs, e_gs)
 
 
 @pytest.mark.parametrize("solver", SOLVERS, ids=["p2o", "o2o"])
-def test_accelerometer_bias_800hz(solver):
+def test_accelerometer_bias_800hz(solver, backend):
     ba = np.array([0.1, -0.06, 0.08])
     seq = make_sequence(seed=31, imu_rate=800.0, noise=ImuNoise(acc_bias=tuple(ba)))
     for start in (30, 40, 50):
@@ -106,9 +113,11 @@ def test_accelerometer_bias_800hz(solver):
         # rotation about >= 2 axes: ~9-12 deg in all, ~1 deg peak-to-peak about a second axis
         assert res.diagnostics.rotation_deg > 8.0 and res.diagnostics.rotation_axes_deg > 0.8
         ve, ge, _ = errors(res, sw.truth)
-        assert ve < 0.001 and ge < 0.1
-        assert np.linalg.norm(res.acc_bias - ba) < 0.02
-        # ignoring the bias is visibly worse
+        # seed 31, worst of the 3 windows over p2o/o2o and both backends: 7.1e-5 rel. velocity,
+        # 0.057 deg, 0.0097 m/s^2 bias error
+        assert ve < 1.8e-4 and ge < 0.13, (ve, ge)
+        assert np.linalg.norm(res.acc_bias - ba) < 0.022
+        # ignoring the bias is visibly worse (0.63-0.91 deg measured)
         ve0, ge0, _ = errors(solver(sw.window, acc_bias=False, gates=NO_GATES), sw.truth)
         assert ge0 > 5 * ge
 
@@ -167,7 +176,7 @@ def test_invariant_to_world_frame():
 # ------------------------------------------------------------------------- noise
 
 
-def test_noisy_p2o_beats_o2o_on_average():
+def test_noisy_p2o_beats_o2o_on_average(backend):
     """sigma_u = 0.3 px, 5 stereo frames, N_f = 3, >= 100 windows, fixed seed."""
     seq = make_sequence(seed=51, duration=13.0)
     starts = seq.window_starts(5, 3, step=3)
@@ -186,6 +195,8 @@ def test_noisy_p2o_beats_o2o_on_average():
             ev[name].append(ve)
             ep[name].append(np.mean(pe))
     assert n >= 100
+    # seed 51/123, both backends: mean velocity error p2o 0.0218, o2o 0.0324; points p2o 0.0249, o2o 0.0366
+    assert np.mean(ev["p2o"]) < 0.05 and np.mean(ep["p2o"]) < 0.06, (np.mean(ev["p2o"]), np.mean(ep["p2o"]))
     assert np.mean(ev["p2o"]) < np.mean(ev["o2o"]), (np.mean(ev["p2o"]), np.mean(ev["o2o"]))
     assert np.mean(ep["p2o"]) < np.mean(ep["o2o"]), (np.mean(ep["p2o"]), np.mean(ep["o2o"]))
 

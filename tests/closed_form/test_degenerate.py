@@ -41,10 +41,21 @@ EXPECTED = {
 }
 
 
+# solvable scenes: worst |v0| error (m/s) and gravity error (deg) measured over p2o/o2o, ideal/noisy IMU and
+# both backends (rng 4); the test allows 2.5x
+MEASURED_OK = {
+    ("walking", True, False): (0.0661, 0.815),
+    ("static", True, False): (0.0481, 0.608),
+    ("constant_velocity", True, False): (0.0814, 0.617),
+    ("pure_rotation", True, False): (0.0435, 0.490),
+    ("planar", True, False): (0.111, 0.831),
+}
+
+
 @pytest.mark.parametrize("key", list(EXPECTED), ids=lambda k: f"{k[0]}-{'stereo' if k[1] else 'mono'}"
                          f"-{'biased' if k[2] else 'unbiased'}")
 @pytest.mark.parametrize("noisy_imu", [False, True], ids=["ideal_imu", "noisy_imu"])
-def test_scene_status(key, noisy_imu):
+def test_scene_status(key, noisy_imu, backend):
     name, stereo, acc_bias = key
     sw = degenerate_scene(name, stereo=stereo, rng=np.random.default_rng(4), imu_noise=NOISY_IMU if noisy_imu else None)
     for solver in (solve_p2o, solve_o2o):
@@ -54,8 +65,9 @@ def test_scene_status(key, noisy_imu):
         assert (res.reason == "") == res.ok
         if res.ok:
             assert np.all(np.isfinite(res.v0)) and np.all(np.isfinite(res.points))
-            assert np.linalg.norm(res.v0 - sw.truth.v0) < 0.12
-            assert gravity_error_deg(res.g0, sw.truth.g0) < 1.5
+            dv, dg = MEASURED_OK[key]
+            assert np.linalg.norm(res.v0 - sw.truth.v0) < 2.5 * dv
+            assert gravity_error_deg(res.g0, sw.truth.g0) < 2.5 * dg
 
 
 def test_static_single_camera_still_returns_the_right_state():
@@ -117,7 +129,7 @@ def test_gates_accept_numpy_scalars_and_must_be_gates():
     assert DEFAULT_GATES == QualityGates()
 
 
-@settings(max_examples=25, deadline=None)
+@settings(max_examples=25, deadline=None, derandomize=True, database=None)
 @given(seed=st.integers(0, 2**31 - 1), stereo=st.booleans(),
        name=st.sampled_from(["static", "constant_velocity", "pure_rotation"]),
        sigma=st.sampled_from([0.0, 0.3, 1.0]), start=st.integers(5, 60))

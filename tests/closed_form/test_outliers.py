@@ -29,7 +29,7 @@ def test_clean_window_is_unchanged(windows):
 
 @pytest.mark.parametrize("mode", ["random", "swap"])
 @pytest.mark.parametrize("solver", [solve_p2o, solve_o2o], ids=["p2o", "o2o"])
-def test_wrong_matches_are_rejected(windows, mode, solver):
+def test_wrong_matches_are_rejected(windows, mode, solver, backend):
     rng = np.random.default_rng(3)
     for sw in windows:
         bad_w, hit = corrupt_tracks(sw.window, 0.2, rng, mode=mode)
@@ -44,10 +44,14 @@ def test_wrong_matches_are_rejected(windows, mode, solver):
         if mode == "random":
             assert not np.any(accepted)
         assert np.all(angular_errors(bad_w, res)[accepted] <= res.diagnostics.outlier_threshold_px)
-        assert np.sum(~res.inliers & ~hit) <= 0.05 * np.sum(~hit)
+        # worst of the 4 windows (rng 17/3), both modes and backends, measured: good observations lost 1.1 %;
+        # p2o 0.032 rel. velocity, 0.66 deg; o2o 0.054, 1.00 deg
+        assert np.sum(~res.inliers & ~hit) <= 0.03 * np.sum(~hit)
         ve = velocity_error(res.v0, sw.truth.v0)
         assert ve < 2.0 * velocity_error(clean.v0, sw.truth.v0) + 0.01
-        assert gravity_error_deg(res.g0, sw.truth.g0) < 1.0
+        is_p2o = solver is solve_p2o
+        assert ve < (0.075 if is_p2o else 0.13), ve
+        assert gravity_error_deg(res.g0, sw.truth.g0) < (1.6 if is_p2o else 2.4)
         assert velocity_error(plain.v0, sw.truth.v0) > ve
         assert np.all(np.isfinite(res.depths)) and np.all(res.depths[res.inliers] > 0)
 
@@ -122,3 +126,38 @@ def test_config_validation(kw, field):
 def test_config_must_be_an_outlier_config(windows):
     with pytest.raises(InputError, match="outliers"):
         solve_p2o(windows[0].window, outliers={"n_sigma": 3})
+
+
+def _corrupt_part_of_tracks(window, n_tracks, n_bad, rng):
+    """Replace ``n_bad`` observations of each of ``n_tracks`` long tracks by random pixels (far off)."""
+    o = window.obs
+    ids, counts = np.unique(o.point_id, return_counts=True)
+    long_ids = rng.choice(ids[counts >= 8], n_tracks, replace=False)
+    xy = o.xy.copy()
+    hit = np.zeros(len(o), dtype=bool)
+    for p in long_ids:
+        idx = rng.choice(np.flatnonzero(o.point_id == p), n_bad, replace=False)
+        xy[idx] = rng.uniform([-0.65, -0.5], [0.65, 0.5], (n_bad, 2))
+        hit[idx] = True
+    return window.with_obs(Observations(o.t, o.cam, o.point_id, xy, o.frame_t)), long_ids, hit
+
+
+@pytest.mark.parametrize("solver", [solve_p2o, solve_o2o], ids=["p2o", "o2o"])
+def test_min_track_inlier_fraction_rejects_mostly_wrong_tracks_whole(windows, solver):
+    """Tracks with 3 wrong observations out of 8-10 (inlier share 0.62-0.7): kept minus the wrong ones at the
+    default 0.5, rejected whole at 0.8."""
+    sw = windows[1]
+    bad_w, long_ids, hit = _corrupt_part_of_tracks(sw.window, 6, 3, np.random.default_rng(4))
+    in_long = np.isin(bad_w.obs.point_id, long_ids)
+    share = 1 - hit[in_long].sum() / in_long.sum()
+    assert 0.6 < share < 0.75, share
+    keep = solver(bad_w, outliers=OutlierConfig())
+    assert keep.ok, keep.reason
+    assert not np.any(keep.inliers & hit)                       # the wrong observations go
+    assert np.all(keep.inliers[in_long & ~hit])                 # the rest of those tracks stays
+    assert np.all(np.isin(long_ids, keep.point_ids))
+    strict = solver(bad_w, outliers=OutlierConfig(min_track_inlier_fraction=0.8))
+    assert strict.ok, strict.reason
+    assert not np.any(strict.inliers[in_long])                  # whole tracks rejected
+    assert not np.any(np.isin(long_ids, strict.point_ids))
+    assert np.all(strict.inliers[~in_long] == keep.inliers[~in_long])

@@ -167,3 +167,36 @@ def test_track_sequence_returns_observations(texture):
     frames, _ = track_sequence(((k * DT, scene.render(k * DT, pose)) for k in range(2)), rig, imu,
                                as_observations=False)
     assert len(frames) == 2 and frames[1].t == DT
+
+
+def test_the_tracker_drops_the_matches_its_ransac_rejects(texture, monkeypatch):
+    """Gross mismatches injected into the tracker's own KLT output never reach its frames."""
+    import visfm_gtsam.frontend.tracker as tracker_mod
+
+    rig = _rig(stereo=False)
+    scene = PlanarScene(rig, texture, depth_m=3.0)
+    omega, v = np.array([0.1, 0.3, 0.05]), np.array([0.4, 0.1, 0.1])
+    pose = constant_twist(omega, v)
+    imu = constant_twist_imu(omega, 0.0, 4 * DT)
+    tr = FeatureTracker(rig, FrontendConfig())
+    rng = np.random.default_rng(5)
+    bad_ids: list = []
+    real_klt = tracker_mod.klt_track
+
+    def corrupt(img0, img1, uv0, guess, cfg, *a, **kw):
+        uv1, ok, fb = real_klt(img0, img1, uv0, guess, cfg, *a, **kw)
+        idx = np.flatnonzero(ok)
+        pick = rng.choice(idx, size=max(1, idx.size // 10), replace=False)
+        uv1 = uv1.copy()
+        uv1[pick] += rng.uniform(15, 40, (pick.size, 2)) * rng.choice([-1, 1], (pick.size, 2))
+        bad_ids.extend(tr._ids[pick].tolist())
+        return uv1, ok, fb
+
+    monkeypatch.setattr(tracker_mod, "klt_track", corrupt)
+    for k in range(4):
+        frame = tr.process(k * DT, scene.render(k * DT, pose), imu)
+    out = set(frame.point_id.tolist())
+    assert len(bad_ids) > 40
+    # measured: every corrupted track dropped; allow 5 % slack
+    assert len([i for i in bad_ids if i in out]) <= 0.05 * len(bad_ids)
+    assert tr.stats.rejected_ransac >= 0.9 * len(bad_ids)

@@ -28,8 +28,8 @@ from visfm_gtsam.lie import so3_exp
 from visfm_gtsam.types import Camera, ClosedFormResult, ImuData, Observations, Rig, Window, observations_from_pixels
 from visfm_gtsam.sim.contamination import corrupt_tracks
 from visfm_gtsam.sim.scene import ImuNoise, SimSequence, make_rig
-from visfm_gtsam.sim.trajectory import (constant_velocity_trajectory, planar_translation_trajectory, pure_rotation_trajectory,
-                         static_trajectory, walking_trajectory)
+from visfm_gtsam.sim.trajectory import (constant_velocity_trajectory, planar_translation_trajectory,
+                                        pure_rotation_trajectory, static_trajectory, walking_trajectory)
 
 __all__ = ["SolveCase", "random_window", "random_solve_case", "random_malformed_call", "check_result",
            "MALFORMED_KINDS"]

@@ -30,7 +30,8 @@ import numpy as np
 
 from visfm_gtsam.closed_form import NO_GATES, OutlierConfig, solve_o2o, solve_p2o
 from visfm_gtsam.errors import InputError
-from visfm_gtsam.graph import GraphConfig, ImuNoiseModel, RefineConfig, RefineResult, build_graph, export_for_smoother, refine
+from visfm_gtsam.graph import (GraphConfig, ImuNoiseModel, RefineConfig, RefineResult, build_graph,
+                               export_for_smoother, refine)
 from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
 from visfm_gtsam.cli.init import init_at
 from visfm_gtsam.vio import InitPolicyConfig, VioConfig, VioPipeline, initialise_window, run_vio
@@ -396,8 +397,9 @@ def _m_pipeline(rng, base):
         return (lambda: run_vio(s.imu, s.rig, s.frames[:5], config=_pick(rng, [{}, SmootherConfig(), None]))), \
             "run_vio:config"
     if k == 4:
-        kw = _pick(rng, [dict(solver="p3o"), dict(gravity=_pick(rng, [-9.81, 0.0, np.nan, "9.81", True])), dict(estimate_gyro=_pick(rng, BAD_FLAGS)),
-                         dict(acc_bias="no"), dict(do_refine=1), dict(refine_config={}), dict(gates={})])
+        kw = _pick(rng, [dict(solver="p3o"), dict(gravity=_pick(rng, [-9.81, 0.0, np.nan, "9.81", True])),
+                         dict(estimate_gyro=_pick(rng, BAD_FLAGS)), dict(acc_bias="no"), dict(do_refine=1),
+                         dict(refine_config={}), dict(gates={})])
         w = base.window if rng.random() < 0.8 else "window"
         return (lambda: initialise_window(w, **kw)), "initialise_window"
     rec = base.recording

@@ -72,7 +72,8 @@ def _eqvio_lines(rng) -> list:
     for i in range(201):
         t = i * 0.005
         a = np.array([9.8, 0.1, -0.2]) + rng.normal(0, 0.05, 3)
-        rows.append((t, 0, f"imu,{100.5 + t!r},{t!r},{i},,,0.01,0.02,0.03,{float(a[0])!r},{float(a[1])!r},{float(a[2])!r},0,0,0,0,0,0,,,,"))
+        acc = f"{float(a[0])!r},{float(a[1])!r},{float(a[2])!r}"
+        rows.append((t, 0, f"imu,{100.5 + t!r},{t!r},{i},,,0.01,0.02,0.03,{acc},0,0,0,0,0,0,,,,"))
     for f in range(5):
         t = f * 0.05
         for j in range(4):

@@ -6,7 +6,8 @@
   raise DataFormatError / InputError -- or, for byte-level damage that keeps
   the file well-formed, load -- and never anything else;
 * bad `visfm init / vio / demo / experiment` argument vectors exit 2 with a
-  single `visfm: error:` line on stderr (0 for --help), never a traceback.
+  single `visfm: error:` line on stderr, never a traceback; a vector asking for
+  help (-h/--help) exits 0 with the usage on stdout.
 """
 
 import contextlib
@@ -57,10 +58,14 @@ def test_damaged_files_raise_data_format_errors(seed, tmp):
 @given(seed=SEEDS)
 def test_bad_command_lines_exit_2_with_one_line(seed, tmp):
     argv = random_bad_argv(np.random.default_rng(seed), tmp / "cli")
-    code, _, err = run_cli(argv)
-    assert code in (0, 2), (argv, code, err)
-    if code == 2:
-        assert len(err) == 1 and err[0].startswith("visfm: error:"), (argv, err)
+    code, out, err = run_cli(argv)
+    if "-h" in argv or "--help" in argv:
+        # a help request anywhere exits 0 with the usage on stdout, nothing on stderr
+        assert code == 0 and "usage" in out and not err, (argv, code, err)
+        return
+    # every other vector in the generator has a mistake: exit 2 and one line naming it, never 0 or 1
+    assert code == 2, (argv, code, err)
+    assert len(err) == 1 and err[0].startswith("visfm: error:"), (argv, err)
 
 
 @pytest.mark.parametrize("argv, text", [
@@ -94,7 +99,8 @@ def test_out_under_a_file_is_refused_before_the_run(tmp_path):
 
 def test_sparse_frame_indices_do_not_allocate_by_the_largest(tmp_path):
     paths = write_valid_files(tmp_path, np.random.default_rng(0))
-    text = paths["eqvio"].read_text().replace("vision_feature,100.7,0.2,0,4,", "vision_feature,100.7,0.2,0,10000000000000,")
+    text = paths["eqvio"].read_text().replace("vision_feature,100.7,0.2,0,4,",
+                                              "vision_feature,100.7,0.2,0,10000000000000,")
     paths["eqvio"].write_text(text)
     d = read_eqvio(paths["eqvio"])
     assert d.frame_times.shape == (5,) and d.frame_index.max() == 10**13

@@ -40,13 +40,14 @@ def test_graph_layout_keys_and_seed_propagation():
     for i in range(5):
         pose = vals.atPose3(X(i))
         p_rcs = wg.R_w_rcs.T @ pose.translation()
-        assert np.linalg.norm(p_rcs - p0[i]) < 1e-4
-        assert np.linalg.norm(wg.R_w_rcs.T @ vals.atVector(V(i)) - v_true[i]) < 1e-3
+        # measured: at most 1.4e-6 m and 1.9e-5 m/s
+        assert np.linalg.norm(p_rcs - p0[i]) < 3.5e-6
+        assert np.linalg.norm(wg.R_w_rcs.T @ vals.atVector(V(i)) - v_true[i]) < 5e-5
     # every factor is zero at a noise-free seed, up to integration error
-    assert wg.graph.error(vals) < 1e-2
+    assert wg.graph.error(vals) < 3.5e-3  # 1.35e-3 measured
 
 
-def test_noise_free_refinement_keeps_the_exact_answer():
+def test_noise_free_refinement_keeps_the_exact_answer(backend):
     """No drift away from truth: what remains is the preintegration's second-order error."""
     drift = []
     for rate in (200.0, 800.0):
@@ -58,12 +59,14 @@ def test_noise_free_refinement_keeps_the_exact_answer():
         last = rr.trace[-1]
         drift.append(last.g_err_deg)
         if rate == 800.0:
-            assert last.v_err < 1e-4 and last.g_err_deg < 0.01 and last.p_err < 1e-5
-            assert np.linalg.norm(rr.acc_bias) < 2e-3 and np.linalg.norm(rr.gyro_bias) < 1e-5
-    assert drift[0] > 10 * drift[1]  # second order in the IMU rate
+            # measured (both backends): 1.5e-5 rel. velocity, 0.0044 deg, 1.2e-6 rel. points,
+            # |b_a| 7.9e-4 m/s^2, |b_g| 1.0e-6 rad/s
+            assert last.v_err < 4e-5 and last.g_err_deg < 0.011 and last.p_err < 3e-6
+            assert np.linalg.norm(rr.acc_bias) < 2e-3 and np.linalg.norm(rr.gyro_bias) < 2.5e-6
+    assert drift[0] > 10 * drift[1]  # second order in the IMU rate (0.070 vs 0.0044 deg: 15.9x)
 
 
-def test_noisy_refinement_beats_the_closed_form_and_trace_is_monotone():
+def test_noisy_refinement_beats_the_closed_form_and_trace_is_monotone(backend):
     seq = make_sequence(seed=81, duration=13.0, noise=ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3),
                         rng_seed=3)
     rng = np.random.default_rng(5)
@@ -80,7 +83,9 @@ def test_noisy_refinement_beats_the_closed_form_and_trace_is_monotone():
         cf_p.append(rr.trace[0].p_err)
         lm_v.append(rr.trace[-1].v_err)
         lm_p.append(rr.trace[-1].p_err)
+    # measured means: velocity 0.0290 -> 0.0052, points 0.0262 -> 0.0165 (seed 81/3/5, both backends)
     assert np.mean(lm_v) < np.mean(cf_v) and np.mean(lm_p) < np.mean(cf_p), (np.mean(cf_v), np.mean(lm_v))
+    assert np.mean(lm_v) < 0.013 and np.mean(lm_p) < 0.04, (np.mean(lm_v), np.mean(lm_p))
 
 
 def _contaminate(window, frac, rng):
@@ -92,7 +97,7 @@ def _contaminate(window, frac, rng):
     return window.with_obs(Observations(o.t, o.cam, o.point_id, xy, o.frame_t))
 
 
-def test_cauchy_loss_survives_gross_outliers_where_gaussian_does_not():
+def test_cauchy_loss_survives_gross_outliers_where_gaussian_does_not(backend):
     seq = make_sequence(seed=81, duration=13.0)
     rng = np.random.default_rng(6)
     clean, cauchy, gauss = [], [], []
@@ -105,7 +110,8 @@ def test_cauchy_loss_survives_gross_outliers_where_gaussian_does_not():
         clean.append(refine(sw.window, solve_p2o(sw.window), cfg_c, truth=sw.truth).trace[-1].v_err)
         cauchy.append(refine(bad, seed_bad, cfg_c, truth=sw.truth).trace[-1].v_err)
         gauss.append(refine(bad, seed_bad, cfg_g, truth=sw.truth).trace[-1].v_err)
-    assert np.mean(cauchy) < 2 * np.mean(clean), (np.mean(clean), np.mean(cauchy))
+    # measured mean velocity errors: clean 0.0033, Cauchy 0.0053, Gaussian 2.38
+    assert np.mean(cauchy) < 2 * np.mean(clean) and np.mean(cauchy) < 0.013, (np.mean(clean), np.mean(cauchy))
     assert np.mean(gauss) > 2 * np.mean(clean), (np.mean(clean), np.mean(gauss))
 
 
@@ -147,6 +153,26 @@ def test_bad_refine_inputs():
         GraphConfig(pixel_sigma=0)
     with pytest.raises(InputError, match="graph.include"):
         build_graph(sw.window, seed, GraphConfig(include=np.ones(3, bool)))
+    # a seed solved on another window (one frame later) is the caller's mistake, named by its field
+    other = solve_p2o(seq.window(31, 5, 3, rng=np.random.default_rng(1)).window)
+    with pytest.raises(InputError) as e:
+        refine(sw.window, other)
+    assert e.value.field == "seed.t0"
+
+
+@pytest.mark.parametrize("cauchy_k", [2.0, None])
+def test_projection_factors_carry_the_configured_noise_model(cauchy_k):
+    """Cauchy loss in the window graph when configured (the default), plain Gaussian with cauchy_k=None."""
+    seq = make_sequence(seed=94)
+    sw = seq.window(30, 5, 3, rng=np.random.default_rng(1), sigma_px=0.3)
+    wg = build_graph(sw.window, solve_p2o(sw.window), GraphConfig(pixel_sigma=0.3, cauchy_k=cauchy_k))
+    proj = [wg.graph.at(i) for i in range(wg.graph.size())
+            if isinstance(wg.graph.at(i), gtsam.GenericProjectionFactorCal3_S2)]
+    assert len(proj) == wg.n_projection_factors > 0
+    for f in proj[:50]:
+        nm = f.noiseModel()
+        assert isinstance(nm, gtsam.noiseModel.Robust) == (cauchy_k is not None), nm
+    assert GraphConfig().cauchy_k == 2.0
 
 
 def test_export_for_smoother_continues_in_isam2():
@@ -173,6 +199,8 @@ def test_export_for_smoother_continues_in_isam2():
     est = isam.calculateEstimate()
     # the predicted velocity agrees with the truth (RCS -> W rotation from the hand-off)
     v_true = h.R_w_rcs @ sw.truth.velocities(sw.traj, [t1])[0]
-    assert np.linalg.norm(est.atVector(V(5)) - v_true) < 0.05
-    with pytest.raises(Exception):
+    assert np.linalg.norm(est.atVector(V(5)) - v_true) < 0.015  # 0.0061 m/s measured
+    from visfm_gtsam import InputError
+    with pytest.raises(InputError) as e:
         export_for_smoother("not a result")
+    assert e.value.field

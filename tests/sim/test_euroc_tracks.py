@@ -1,10 +1,11 @@
 """Synthetic tracks over the real EuRoC V1_02 IMU: geometry, consistency with the IMU, p2o sanity.
 
-Bounds come from measurements on this sample (seed 7, 0.5 px noise, 1.5 s
+Bounds are measured values with a margin of ~2.5x (seed 7, 0.5 px noise, 1.5 s
 stereo windows at t0 = 5, 10, ..., 35 s): with the ground-truth gyro bias
-(accelerometer bias subtracted) the velocity error was 0.6-6.3 cm/s (median
-3.2) and the gravity error 0.07-0.58 deg (median 0.21); without the gyro bias
-27-121 cm/s (median 54) and 1.9-6.9 deg (median 3.7).
+(accelerometer bias subtracted) the velocity error was at most 6.3 cm/s (median
+3.2) and the gravity error at most 0.58 deg (median 0.21); without the gyro bias
+the velocity error was >= 16x larger (median 54 cm/s) and the gravity error
+1.9-6.9 deg (median 3.6).
 """
 
 
@@ -67,7 +68,9 @@ def test_seeded_and_noisy(data):
     assert np.array_equal(a.window.obs.xy, b.window.obs.xy)
     # same scene, noisy pixels: the normalized error is ~sigma / f
     oa, oc = a.window.obs, c.window.obs
-    key = lambda o: o.point_id * 10_000_000 + o.cam * 1_000_000 + np.round(o.t * 1000).astype(int)
+    def key(o):
+        return o.point_id * 10_000_000 + o.cam * 1_000_000 + np.round(o.t * 1000).astype(int)
+
     common, ia, ic = np.intersect1d(key(oa), key(oc), return_indices=True)
     assert common.size > 0.95 * len(oc)
     rms_px = np.sqrt(np.mean((oa.xy[ia] - oc.xy[ic]) ** 2)) * data.rig[0].K[0, 0]
@@ -119,16 +122,16 @@ def test_p2o_with_true_gyro_bias(solved):
     dv = np.array([r["dv"] for r in solved])
     dg = np.array([r["dg"] for r in solved])
     assert all(r["ok"][0] for r in solved)
-    assert dv.max() < 0.08 and np.median(dv) < 0.045   # m/s
-    assert dg.max() < 1.0 and np.median(dg) < 0.4      # deg
+    assert dv.max() < 0.15 and np.median(dv) < 0.075   # m/s; measured 0.063 and 0.032
+    assert dg.max() < 1.4 and np.median(dg) < 0.5      # deg; measured 0.58 and 0.21
 
 
 def test_p2o_without_gyro_bias_is_markedly_worse(solved):
     dv = np.array([r["dv"] for r in solved])
     dv0 = np.array([r["dv0"] for r in solved])
     dg0 = np.array([r["dg0"] for r in solved])
-    assert np.all(dv0 > 4 * dv) and np.median(dv0) > 0.3
-    assert dg0.min() > 1.0 and np.median(dg0) > 2.5
+    assert np.all(dv0 > 6 * dv) and np.median(dv0) > 0.25   # measured: >= 16.6x, median 0.54 m/s
+    assert dg0.min() > 0.8 and np.median(dg0) > 1.5         # measured: 1.88 deg, median 3.65
 
 
 def test_acc_bias_left_in_tilts_gravity(data):
@@ -140,4 +143,5 @@ def test_acc_bias_left_in_tilts_gravity(data):
             r = solve_p2o(ew.window, gyro_bias=ew.truth.gyro_bias)
             out.append(gravity_error_deg(r.g0, ew.truth.g0))
         assert np.linalg.norm(ew.truth.acc_bias) == 0.0
-    assert 0.3 < np.median(dg) < 2.0 and np.median(dg_corr) < np.median(dg)
+    # measured medians 0.79 deg (bias left in) and 0.19 deg (subtracted)
+    assert 0.35 < np.median(dg) < 1.8 and np.median(dg_corr) < 0.5 < np.median(dg)

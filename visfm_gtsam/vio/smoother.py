@@ -1,7 +1,9 @@
 """Incremental visual-inertial odometry with iSAM2, continued from an initialisation.
 
-:class:`VioSmoother` keeps a ``gtsam.ISAM2`` over keyframe states X(k), V(k),
-B(k) (same keys and world frame as :mod:`.build`) and landmarks L(j):
+:class:`VioSmoother` keeps a ``gtsam.IncrementalFixedLagSmoother`` (default,
+``SmootherConfig.lag`` seconds or ``lag_keyframes`` keyframes) or a full
+``gtsam.ISAM2`` (``lag=None``) over keyframe states X(k), V(k), B(k) (same keys
+and world frame as :mod:`.build`) and landmarks L(j):
 
 1. Start: from a :class:`RefineResult` -- either the whole refined window graph
    and values (``seed="graph"``), or priors on its newest keyframe from the
@@ -43,10 +45,33 @@ B(k) (same keys and world frame as :mod:`.build`) and landmarks L(j):
    it adds only the IMU factor).
 7. Rolling shutter: as in :mod:`.build`, each observation's ``body_P_sensor``
    includes the body motion from the frame start to its row time.
+8. Fixed lag (flat cost and memory on long runs): keyframe states are stamped
+   with their time (or index, for ``lag_keyframes``), a landmark with the
+   keyframe of its newest factor (re-stamped when it gets another).  Every
+   update marginalises -- does not drop -- the keyframes older than the lag
+   and the landmarks whose newest factor is on one of them; their factors
+   become a linear marginal factor on what stays.  Held-back observations
+   from keyframes that left are dropped, tracks of marginalised landmarks are
+   forgotten (a landmark seen again later starts a new track under the same
+   key), and the IMU buffer keeps only samples from the newest keyframe on,
+   so the smoother's own bookkeeping is bounded too (plus 22 floats per
+   keyframe for :meth:`VioSmoother.keyframe_states`).  Gauge: the marginal
+   factor carries the start prior's position and yaw ever more weakly (VIO
+   cannot observe them), which leaves the window's system badly conditioned
+   (condition numbers ~1e13 after 100 s, then "indeterminate" failures);
+   so the oldest keyframe in the window carries an anchor prior on its
+   position and yaw at their current estimate (``ANCHOR_SIGMA``), moved to the
+   next keyframe -- and removed from the graph, never marginalised -- when it
+   leaves.  Cost of the lag: estimates older than the lag are no longer
+   corrected (:meth:`VioSmoother.keyframe_states` returns them as they were
+   when they left), and :meth:`VioSmoother.covariance` reflects the window
+   and its anchor, not the position and yaw uncertainty accumulated since the
+   start.  Measured trade-offs: docs/long_runs.md.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -60,15 +85,28 @@ from ..kinematics import ImuKinematics
 from ..types import MAX_NORMALIZED_COORD, ImuData, Rig, Window
 from ..graph.build import ImuNoiseModel, check_landmark_ids, make_preintegration_params, preintegrate, projection_noises
 from ..graph.export import export_for_smoother
-from ..graph.refine import GTSAM_ERRORS, RefineResult
+from ..graph.refine import GTSAM_ERRORS, RefineResult, gtsam_reason
 from ..states import StateTrajectory
 
 __all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother", "check_frame"]
 
+_log = logging.getLogger(__name__)
+
+#: Gauge anchor of the fixed-lag smoother: sigmas of the position (m) and yaw (rad) of the oldest keyframe in the
+#: window, held at its estimate; tilt (rad) stays free (gravity observes it).
+ANCHOR_SIGMA = 0.1
+ANCHOR_TILT_SIGMA = 10.0
+
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    """Options of :class:`VioSmoother` (units: s, px, deg, m)."""
+    """Options of :class:`VioSmoother` (units: s, px, deg, m).
+
+    lag: the fixed-lag window, s: keyframes older than ``lag`` behind the newest one are marginalised
+    (>= lm_min_obs x kf_max_dt).  lag_keyframes: the window as a number of keyframes instead (lag must
+    then be None).  Both None: full iSAM2, which keeps every keyframe and landmark (cost and memory grow
+    with the run; see docs/long_runs.md).
+    """
 
     imu: ImuNoiseModel = field(default_factory=ImuNoiseModel)
     pixel_sigma: float = 1.0
@@ -90,6 +128,13 @@ class SmootherConfig:
     extra_updates: int = 1
     zero_velocity_sigma: float = 0.01
     default_focal: float = 460.0
+    lag: float | None = 5.0
+    lag_keyframes: int | None = None
+
+    @property
+    def fixed_lag(self) -> bool:
+        """True for the fixed-lag smoother (``lag`` or ``lag_keyframes`` set), False for full iSAM2."""
+        return self.lag is not None or self.lag_keyframes is not None
 
     def __post_init__(self):
         if self.seed not in ("graph", "priors"):
@@ -112,6 +157,17 @@ class SmootherConfig:
             raise InputError("smoother.lm_max_depth", f"> lm_min_depth = {self.lm_min_depth}", repr(self.lm_max_depth))
         if not isinstance(self.imu, ImuNoiseModel):
             raise InputError("smoother.imu", "an ImuNoiseModel", describe(self.imu))
+        # the window must hold a held-back track's lm_min_obs keyframes
+        finite_scalar("smoother.lag", self.lag, positive=True, allow_none=True)
+        min_lag = self.lm_min_obs * self.kf_max_dt
+        if self.lag is not None and self.lag < min_lag:
+            raise InputError("smoother.lag", f"None (full iSAM2) or >= lm_min_obs x kf_max_dt = {min_lag:g} s",
+                             repr(self.lag))
+        check_int("smoother.lag_keyframes", self.lag_keyframes, minimum=self.lm_min_obs + 1, allow_none=True,
+                  expected=f"None or an integer >= lm_min_obs + 1 = {self.lm_min_obs + 1}")
+        if self.lag is not None and self.lag_keyframes is not None:
+            raise InputError("smoother.lag_keyframes", "None when smoother.lag is set (the window is measured in "
+                             "seconds or in keyframes, not both)", repr(self.lag_keyframes))
 
 
 def check_frame(rig: Rig, t, cam, point_id, xy, t_obs=None, prefix: str = ""):
@@ -173,13 +229,82 @@ class FrameEstimate:
 
 @dataclass
 class _Track:
-    obs: list = field(default_factory=list)  # (kf, cam, xy (2,), t_obs)
+    obs: list = field(default_factory=list)  # held back: (kf, cam, xy (2,), t_obs, body_P_sensor)
     in_graph: bool = False
-    last_kf: int = -1
+    last_kf: int = -1  # newest keyframe that observed it (in the graph: that gave it a factor)
+
+
+class _ImuBuffer:
+    """IMU samples in time order: numpy storage, amortised O(1) append at the end and trim at the front."""
+
+    def __init__(self):
+        self._t = np.empty(0)
+        self._w = np.empty((0, 3))
+        self._a = np.empty((0, 3))
+        self._i0 = 0  # live samples are [_i0, _n)
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n - self._i0
+
+    @property
+    def t(self) -> np.ndarray:
+        return self._t[self._i0:self._n]
+
+    @property
+    def last(self) -> float | None:
+        return float(self._t[self._n - 1]) if self._n > self._i0 else None
+
+    def extend(self, t: np.ndarray, w: np.ndarray, a: np.ndarray) -> None:
+        m = t.shape[0]
+        if self._n + m > self._t.shape[0]:
+            live = len(self)
+            cap = max(2 * (live + m), 1024)
+            for name, shape in (("_t", (cap,)), ("_w", (cap, 3)), ("_a", (cap, 3))):
+                new = np.empty(shape)
+                new[:live] = getattr(self, name)[self._i0:self._n]
+                setattr(self, name, new)
+            self._i0, self._n = 0, live
+        self._t[self._n:self._n + m] = t
+        self._w[self._n:self._n + m] = w
+        self._a[self._n:self._n + m] = a
+        self._n += m
+
+    def drop_front(self, i: int) -> None:
+        """Forget the ``i`` oldest samples."""
+        self._i0 += max(0, min(int(i), len(self)))
+
+    def data(self, i0: int, i1: int) -> ImuData:
+        """Samples i0..i1-1 (indices into :attr:`t`) as a copy."""
+        a, b = self._i0 + i0, self._i0 + i1
+        return ImuData(self._t[a:b].copy(), self._w[a:b].copy(), self._a[a:b].copy())
+
+
+class _KeyframeLog:
+    """One row per keyframe index k: time, R_wb, p_w, v_w, biases (22 floats); grows by doubling."""
+
+    def __init__(self):
+        self._rows = np.full((256, 22), np.nan)
+
+    def put(self, k: int, t: float, pose: gtsam.Pose3, vel, bias: gtsam.imuBias.ConstantBias) -> None:
+        if k >= self._rows.shape[0]:
+            rows = np.full((max(2 * self._rows.shape[0], k + 1), 22), np.nan)
+            rows[:self._rows.shape[0]] = self._rows
+            self._rows = rows
+        self._rows[k] = np.concatenate([[t], pose.rotation().matrix().ravel(), np.asarray(pose.translation()),
+                                        np.asarray(vel), np.asarray(bias.accelerometer()),
+                                        np.asarray(bias.gyroscope())])
+
+    def trajectory(self) -> StateTrajectory:
+        r = self._rows[np.isfinite(self._rows[:, 0])]
+        if not r.shape[0]:
+            return StateTrajectory.empty()
+        return StateTrajectory(r[:, 0], r[:, 1:10].reshape(-1, 3, 3), r[:, 10:13], r[:, 13:16], r[:, 16:19],
+                               r[:, 19:22])
 
 
 class VioSmoother:
-    """Keyframe-based VIO on iSAM2 (see module doc)."""
+    """Keyframe-based VIO on iSAM2 or its fixed-lag variant (see module doc)."""
 
     def __init__(self, rig: Rig, config: SmootherConfig = SmootherConfig(), gravity: float = 9.81):
         if not isinstance(rig, Rig):
@@ -196,14 +321,21 @@ class VioSmoother:
         self._focal = [c.focal_or(config.default_focal) for c in rig.cameras]
         self._noise = projection_noises(rig, config.pixel_sigma, config.cauchy_k, config.default_focal)
         self._cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
-        self._imu_t: list = []
-        self._imu_w: list = []
-        self._imu_a: list = []
+        self._imu_buf = _ImuBuffer()
         self._tracks: dict[int, _Track] = {}
-        self._kf_times: list = []
-        self._kf_obs: dict = {}
+        self._n_in_graph = 0
+        # keyframe index -> time: the keyframes in the window (every keyframe since the last reset for full iSAM2)
+        self._kf_t: dict[int, float] = {}
+        self._t_kf = None  # time of the newest keyframe
+        # fixed lag: the smoother's lag in its stamp unit (s, or keyframe indices), landmarks by the keyframe
+        # of their newest factor (they leave the window with it), the last estimate of every keyframe
+        self._lag = None if not config.fixed_lag else (
+            float(config.lag) if config.lag is not None else float(config.lag_keyframes - 1))
+        self._lm_by_kf: dict[int, set] = {}
+        self._log = _KeyframeLog()
+        self._anchor = None  # (keyframe, factor index) of the gauge anchor
         self.stats = {"frames": 0, "keyframes": 0, "landmarks_added": 0, "observations_rejected": 0,
-                      "resets": 0, "updates": 0}
+                      "resets": 0, "updates": 0, "keyframes_marginalized": 0, "landmarks_marginalized": 0}
         self._isam = None
 
     # ------------------------------------------------------------------ starting
@@ -212,7 +344,46 @@ class VioSmoother:
         p = gtsam.ISAM2Params()
         p.setRelinearizeThreshold(self.config.relinearize_threshold)
         p.relinearizeSkip = self.config.relinearize_skip
-        return gtsam.ISAM2(p)
+        if self._lag is None:
+            return gtsam.ISAM2(p)
+        p.findUnusedFactorSlots = True  # marginalised factors' slots are reused: the factor list stays bounded
+        return gtsam.IncrementalFixedLagSmoother(self._lag, p)
+
+    def _stamp(self, k: int) -> float:
+        """The fixed-lag smoother's timestamp of keyframe k (its time, or its index for ``lag_keyframes``)."""
+        return float(k) if self.config.lag_keyframes is not None else self._kf_t[k]
+
+    def _update(self, graph, values, stamps: dict, remove=()) -> None:
+        if self._lag is None:
+            self._isam.update(graph, values)
+        else:
+            self._isam.update(graph, values, stamps, list(remove))
+
+    def _anchor_factor(self, k: int):
+        """Gauge anchor: position and yaw of keyframe k held at their current estimate (tilt left free)."""
+        pose = self._isam.calculateEstimatePose3(X(k))
+        R = pose.rotation().matrix()
+        info = np.zeros((6, 6))
+        info[:3, :3] = R.T @ np.diag([1 / ANCHOR_TILT_SIGMA ** 2] * 2 + [1 / ANCHOR_SIGMA ** 2]) @ R
+        info[3:, 3:] = np.eye(3) / ANCHOR_SIGMA ** 2
+        return gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Gaussian.Information(info))
+
+    def _log_keyframes(self, ks) -> None:
+        for k in ks:
+            self._log.put(k, self._kf_t[k], self._isam.calculateEstimatePose3(X(k)),
+                          self._isam.calculateEstimateVector(V(k)), self._isam.calculateEstimateConstantBias(B(k)))
+
+    def _leaving(self, k_new: int) -> list:
+        """Keyframes (oldest first) that the update stamped with keyframe ``k_new`` marginalises."""
+        if self._lag is None:
+            return []
+        horizon = self._stamp(k_new) - self._lag
+        out = []
+        for k in self._kf_t:  # insertion order = time order
+            if k == k_new or self._stamp(k) >= horizon:
+                break
+            out.append(k)
+        return out
 
     @classmethod
     def from_state(cls, rig: Rig, t: float, R_wb, p_w, v_w, acc_bias, gyro_bias, *,
@@ -305,12 +476,37 @@ class VioSmoother:
 
     def _start(self, graph, values, kf_times, tracks):
         self._isam = self._new_isam()
-        self._isam.update(graph, values)
-        self._last_t = float(kf_times[-1])
-        self._kf_times = list(kf_times)
-        self._tracks = tracks
+        self._anchor = None
+        self._kf_t = {k: float(t) for k, t in enumerate(kf_times)}
+        self._log = _KeyframeLog()
+        self._t_kf = float(kf_times[-1])
         self._k = len(kf_times) - 1
+        self._lm_by_kf = {}
+        stamps = {}
+        if self._lag is not None:
+            for k in self._kf_t:
+                stamps[X(k)] = stamps[V(k)] = stamps[B(k)] = self._stamp(k)
+            for pid, tr in tracks.items():
+                if tr.in_graph:
+                    stamps[L(pid)] = self._stamp(tr.last_kf)
+                    self._lm_by_kf.setdefault(tr.last_kf, set()).add(pid)
+            for key in values.keys():
+                stamps.setdefault(key, self._stamp(self._k))
+        self._update(graph, values, stamps)
+        self._last_t = float(kf_times[-1])
+        self._tracks = tracks
+        gone = self._leaving(self._k)
+        for k in gone:  # a window longer than the lag: its oldest keyframes are already marginalised
+            self._log.put(k, self._kf_t[k], values.atPose3(X(k)), values.atVector(V(k)),
+                          values.atConstantBias(B(k)))
+        for k in gone:
+            del self._kf_t[k]
+            for pid in self._lm_by_kf.pop(k, ()):
+                del tracks[pid]
+        self._n_in_graph = sum(1 for tr in tracks.values() if tr.in_graph)
         self._read_latest()
+        if self._lag is not None:
+            self._log_keyframes(self._kf_t)
         self._last_kf_obs = {}
         for pid, tr in tracks.items():
             for o in tr.obs:
@@ -324,30 +520,27 @@ class VioSmoother:
         t = np.atleast_1d(float_array("imu.t", np.atleast_1d(t), (None,)))
         gyro = float_array("imu.gyro", np.atleast_2d(gyro), (t.shape[0], 3))
         acc = float_array("imu.acc", np.atleast_2d(acc), (t.shape[0], 3))
-        last = self._imu_t[-1] if self._imu_t else -np.inf
-        keep = t > last
+        last = self._imu_buf.last
+        keep = t > (last if last is not None else -np.inf)
         if np.any(np.diff(t[keep]) <= 0):
             raise InputError("imu.t", "strictly increasing times", "non-increasing samples")
-        self._imu_t.extend(t[keep].tolist())
-        self._imu_w.extend(gyro[keep])
-        self._imu_a.extend(acc[keep])
+        self._imu_buf.extend(t[keep], gyro[keep], acc[keep])
 
     def _imu(self, t_a: float, t_b: float) -> ImuData:
-        ts = np.asarray(self._imu_t)
+        ts = self._imu_buf.t
         if ts.size < 2 or ts[0] > t_a + 1e-9 or ts[-1] < t_b - 1e-9:
             raise InputError("imu", f"samples covering [{t_a!r}, {t_b!r}] (call add_imu first)",
                              f"[{ts[0] if ts.size else None}, {ts[-1] if ts.size else None}]")
         i0 = max(int(np.searchsorted(ts, t_a, side="right")) - 1, 0)
         i1 = min(int(np.searchsorted(ts, t_b, side="left")) + 1, ts.size)
         i1 = max(i1, i0 + 2)
-        return ImuData(ts[i0:i1], np.asarray(self._imu_w[i0:i1]), np.asarray(self._imu_a[i0:i1]))
+        return self._imu_buf.data(i0, i1)
 
     def _trim_imu(self):
-        ts = self._imu_t
-        if len(ts) > 4000:
-            i = int(np.searchsorted(np.asarray(ts), self._kf_times[-1], side="right")) - 2
-            if i > 0:
-                del self._imu_t[:i], self._imu_w[:i], self._imu_a[:i]
+        """Forget the samples before the newest keyframe (two are kept before it)."""
+        i = int(np.searchsorted(self._imu_buf.t, self._t_kf, side="right")) - 2
+        if i > 0:
+            self._imu_buf.drop_front(i)
 
     # ------------------------------------------------------------------ state
 
@@ -361,7 +554,7 @@ class VioSmoother:
     def predict(self, t: float) -> gtsam.NavState:
         """IMU prediction of the state at time t from the last keyframe."""
         t = finite_scalar("t", t)
-        t_k = self._kf_times[-1]
+        t_k = self._t_kf
         ns = gtsam.NavState(self._pose, self._vel)
         if t <= t_k:
             return ns
@@ -370,23 +563,38 @@ class VioSmoother:
 
     def estimate(self) -> FrameEstimate:
         """The latest keyframe's state."""
-        return self._frame_estimate(self._kf_times[-1], gtsam.NavState(self._pose, self._vel), True, 0.0, 0)
+        return self._frame_estimate(self._t_kf, gtsam.NavState(self._pose, self._vel), True, 0.0, 0)
 
     def keyframe_states(self) -> StateTrajectory:
         """Smoothed states of every keyframe so far (world frame of the smoother, times s).
 
-        Keyframes before the last reset (if any) are not included.
+        Keyframes before the last reset (if any) are not included.  Fixed lag:
+        those in the window as currently smoothed, the marginalised ones with
+        their estimate from just before they left the window (22 floats kept
+        per keyframe).
         """
+        if self._lag is not None:
+            self._log_keyframes(self._kf_t)
+            return self._log.trajectory()
         vals = self._isam.calculateEstimate()
-        ks = [k for k in range(len(self._kf_times)) if vals.exists(X(k))]
+        ks = [k for k in self._kf_t if vals.exists(X(k))]
         R = np.array([vals.atPose3(X(k)).rotation().matrix() for k in ks])
         p = np.array([vals.atPose3(X(k)).translation() for k in ks])
         v = np.array([vals.atVector(V(k)) for k in ks])
         b = [vals.atConstantBias(B(k)) for k in ks]
         if not ks:
             return StateTrajectory.empty()
-        return StateTrajectory(np.array([self._kf_times[k] for k in ks]), R, p, v,
+        return StateTrajectory(np.array([self._kf_t[k] for k in ks]), R, p, v,
                                np.array([x.accelerometer() for x in b]), np.array([x.gyroscope() for x in b]))
+
+    @property
+    def _kf_times(self) -> list:
+        """Times of the keyframes the smoother holds, oldest first (s)."""
+        return list(self._kf_t.values())
+
+    def n_variables(self) -> int:
+        """Number of variables (poses, velocities, biases, landmarks) currently in the smoother."""
+        return int(self._isam.calculateEstimate().size())
 
     def covariance(self) -> dict:
         """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6).
@@ -406,7 +614,7 @@ class VioSmoother:
         return FrameEstimate(t=float(t), R_wb=pose.rotation().matrix(), p_w=np.asarray(pose.translation()),
                              v_w=np.asarray(ns.velocity()), acc_bias=np.asarray(self._bias.accelerometer()),
                              gyro_bias=np.asarray(self._bias.gyroscope()), keyframe=kf, update_time=dt,
-                             n_landmarks=sum(1 for tr in self._tracks.values() if tr.in_graph), n_observations=n_obs)
+                             n_landmarks=self._n_in_graph, n_observations=n_obs)
 
     # ------------------------------------------------------------------ frames
 
@@ -423,9 +631,10 @@ class VioSmoother:
         if t <= self._last_t:
             raise InputError("t", f"a frame time after the last frame {self._last_t!r}", repr(t))
         t_need = max(t, float(t_obs.max())) if t_obs.size else t
-        if not self._imu_t or self._imu_t[-1] < t_need - 1e-9:
+        last = self._imu_buf.last
+        if last is None or last < t_need - 1e-9:
             raise InputError("imu", f"samples up to the frame's last observation time {t_need!r} (call add_imu "
-                             "first)", f"samples up to {self._imu_t[-1] if self._imu_t else None!r}")
+                             "first)", f"samples up to {last!r}")
         ns = self.predict(t)
         self.stats["frames"] += 1
         self._last_t = t
@@ -438,7 +647,7 @@ class VioSmoother:
 
     def _is_keyframe(self, t, cam, pid, xy, ns, zero_velocity) -> bool:
         c = self.config
-        dt = t - self._kf_times[-1]
+        dt = t - self._t_kf
         if dt < c.kf_min_dt:
             return False
         if dt >= c.kf_max_dt:
@@ -488,7 +697,7 @@ class VioSmoother:
         c = self.config
         k_prev = self._k
         k = k_prev + 1
-        t_prev = self._kf_times[-1]
+        t_prev = self._t_kf
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         pim = preintegrate(self._imu(t_prev, t), t_prev, t, self.params, self._bias)
@@ -497,11 +706,21 @@ class VioSmoother:
         values.insert(V(k), np.asarray(ns.velocity()))
         values.insert(B(k), self._bias)
         if zero_velocity:
-            graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, c.zero_velocity_sigma)))
+            sigma = c.zero_velocity_sigma
+            graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sigma)))
             graph.add(gtsam.BetweenFactorPose3(X(k_prev), X(k), gtsam.Pose3(),
-                                               gtsam.noiseModel.Isotropic.Sigma(6, c.zero_velocity_sigma * (t - t_prev))))
-        self._kf_times.append(float(t))
+                                               gtsam.noiseModel.Isotropic.Sigma(6, sigma * (t - t_prev))))
+        self._kf_t[k] = float(t)
+        self._t_kf = float(t)
         self._k = k
+        stamp = self._stamp(k)
+        stamps = {X(k): stamp, V(k): stamp, B(k): stamp}
+        # fixed lag: keyframes this update marginalises -- keep their last estimates, forget their times so that
+        # held-back observations from them are dropped
+        gone = self._leaving(k)
+        self._log_keyframes(gone)
+        for kk in gone:
+            del self._kf_t[kk]
         sensor = self._sensor_poses(t, t_obs, cam, ns)
         pose_k = ns.pose()
         poses = {k: pose_k}
@@ -519,8 +738,10 @@ class VioSmoother:
                     self.stats["observations_rejected"] += 1
                     continue
                 graph.add(self._factor(xy[n], int(cam[n]), k, p, sensor[n]))
-                tr.last_kf = k
+                self._restamp(p, tr, k, stamps)
                 continue
+            if tr.obs and tr.obs[0][0] not in self._kf_t:  # observations from keyframes that left the window
+                tr.obs = [o for o in tr.obs if o[0] in self._kf_t]
             tr.obs.append((k, int(cam[n]), xy[n].copy(), float(t_obs[n]), sensor[n]))
             tr.last_kf = k
             if len(tr.obs) >= c.lm_min_obs:
@@ -532,25 +753,59 @@ class VioSmoother:
                         graph.add(self._factor(xx, cc, kk, p, sp))
                     tr.in_graph = True
                     tr.obs = []
+                    self._n_in_graph += 1
+                    tr.last_kf = -1
+                    self._restamp(p, tr, k, stamps)
                     new_lm += 1
-        # drop stale held-back tracks
+        # landmarks whose newest factor is on a leaving keyframe leave the window with it (the smoother
+        # marginalises them): forget their tracks
+        for kk in gone:
+            for p in self._lm_by_kf.pop(kk, ()):
+                del self._tracks[p]
+                self._n_in_graph -= 1
+                self.stats["landmarks_marginalized"] += 1
+        self.stats["keyframes_marginalized"] += len(gone)
+        # drop stale held-back tracks (and those whose last keyframe left the window)
         horizon = t - 4 * c.kf_max_dt
-        kf_t = self._kf_times
-        for p in [p for p, tr in self._tracks.items() if not tr.in_graph and kf_t[tr.last_kf] < horizon]:
+        kf_t = self._kf_t
+        for p in [p for p, tr in self._tracks.items() if not tr.in_graph and kf_t.get(tr.last_kf, -np.inf) < horizon]:
             del self._tracks[p]
+        # fixed lag, once keyframes have been marginalised: move the gauge anchor to the oldest keyframe left
+        remove, anchor = [], None
+        if self._lag is not None and (gone or self._anchor is not None):
+            oldest = next(iter(self._kf_t))
+            if self._anchor is None or self._anchor[0] != oldest:
+                anchor = oldest
+                graph.add(self._anchor_factor(oldest))  # the last new factor
+                remove = [self._anchor[1]] if self._anchor is not None else []
         try:
-            self._isam.update(graph, values)
+            self._update(graph, values, stamps, remove)
+            if anchor is not None:
+                self._anchor = (anchor, int(self._isam.getISAM2Result().getNewFactorsIndices()[-1]))
             for _ in range(c.extra_updates):
                 self._isam.update()
             self.stats["updates"] += 1 + c.extra_updates
             self._read_latest()
-        except GTSAM_ERRORS:
+        except GTSAM_ERRORS as exc:
+            _log.warning("smoother reset at keyframe %d (t = %.3f s): %s", k, t, gtsam_reason(exc))
             self._reset(t, ns)
             return
+        if self._lag is not None:
+            self._log.put(k, t, self._pose, self._vel, self._bias)
         self.stats["keyframes"] += 1
         self.stats["landmarks_added"] += new_lm
         self._last_kf_obs = {int(p): xy[i] for i, p in enumerate(pid) if cam[i] == 0}
         self._trim_imu()
+
+    def _restamp(self, p: int, tr: _Track, k: int, stamps: dict) -> None:
+        """Graph landmark p got a factor on keyframe k: it stays in the window as long as k does."""
+        if self._lag is not None and tr.last_kf != k:
+            old = self._lm_by_kf.get(tr.last_kf)
+            if old is not None:
+                old.discard(p)
+            self._lm_by_kf.setdefault(k, set()).add(p)
+            stamps[L(p)] = stamps[X(k)]
+        tr.last_kf = k
 
     def _factor(self, xy, cam, k, p, sensor):
         return gtsam.GenericProjectionFactorCal3_S2(np.asarray(xy, float), self._noise[cam], X(k), L(p), self._cal,
@@ -608,7 +863,8 @@ class VioSmoother:
         bias = self._good[3]
         k = self._k
         g = gtsam.NonlinearFactorGraph()
-        g.add(gtsam.PriorFactorPose3(X(k), ns.pose(), gtsam.noiseModel.Diagonal.Sigmas(np.array([0.01] * 3 + [0.05] * 3))))
+        g.add(gtsam.PriorFactorPose3(X(k), ns.pose(),
+                                     gtsam.noiseModel.Diagonal.Sigmas(np.array([0.01] * 3 + [0.05] * 3))))
         g.add(gtsam.PriorFactorVector(V(k), np.asarray(ns.velocity()), gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
         g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Diagonal.Sigmas(
             np.array([0.1] * 3 + [0.01] * 3))))
@@ -617,10 +873,18 @@ class VioSmoother:
         v.insert(V(k), np.asarray(ns.velocity()))
         v.insert(B(k), bias)
         self._isam = self._new_isam()
-        self._isam.update(g, v)
+        self._anchor = None
+        self._kf_t = {k: self._t_kf}
+        stamp = self._stamp(k)
+        self._update(g, v, {X(k): stamp, V(k): stamp, B(k): stamp})
         self._tracks = {}
+        self._n_in_graph = 0
+        self._lm_by_kf = {}
         self._last_kf_obs = {}
         self._read_latest()
+        if self._lag is not None:
+            self._log = _KeyframeLog()  # as for full iSAM2: the trajectory restarts at the reset
+            self._log.put(k, self._t_kf, self._pose, self._vel, self._bias)
 
 
 def _priors_start(result: RefineResult, config: SmootherConfig):
