@@ -211,8 +211,14 @@ def _prefetch(items, depth: int = 3):
 
 
 def _stream_child(spec, frontend, q) -> None:
-    """Child process of :class:`FrameStream`: open the source, run the front end, send frames."""
+    """Child process of :class:`FrameStream`: open the source, run the front end, send frames.
+
+    OpenCV runs single-threaded here: the other core belongs to the consumer (the smoother), and
+    OpenCV's own thread pool would only compete with it."""
     try:
+        import cv2
+
+        cv2.setNumThreads(1)
         if spec[0] == "euroc":
             _, mav0, names, t0_ns, shift, calib, imu_calib = spec
             from .io.euroc import read_euroc
