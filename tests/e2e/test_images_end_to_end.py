@@ -148,3 +148,14 @@ def test_a_folder_with_neither_images_nor_tracks_is_refused(tmp_path, capsys):
     assert main(["vio", str(tmp_path / "d"), "--out", str(tmp_path / "t.txt")]) == 2
     err = capsys.readouterr().err
     assert "images" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_missing_image_is_reported_from_the_front_end_process(tmp_path, capsys):
+    import shutil
+
+    shutil.copytree(STATIC, tmp_path / "d")
+    victim = sorted((tmp_path / "d" / "mav0" / "cam1" / "data").glob("*.png"))[3]
+    victim.unlink()
+    assert main(["vio", str(tmp_path / "d"), "--out", str(tmp_path / "t.txt"), "--quiet", "--no-plots"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and victim.name in err[0] and "readable image" in err[0]
