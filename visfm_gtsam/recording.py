@@ -268,7 +268,9 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
     wrapping the frame iterable of the front end (e.g. ``tqdm``).  stream: for an image source, do
     not run the front end now: ``frames`` is then a :class:`FrameStream` that runs it in a child
     process while the frames are consumed (what ``visfm vio`` does; iterable once, no random access,
-    so :meth:`Recording.window` needs ``stream=False``).
+    so :meth:`Recording.window` needs ``stream=False``).  The child is started with
+    multiprocessing's "spawn" method: a script that streams must guard its entry point with
+    ``if __name__ == "__main__":``, as multiprocessing requires.
     """
     from .io._common import as_path
     from .io.eqvio import default_eqvio_path, read_eqvio
