@@ -184,6 +184,10 @@ MUTATIONS = [
     M("frontend_ransac_threshold", "frontend", "visfm_gtsam/frontend/ransac.py",
       "    thr = threshold_px / focal_px\n", "    thr = 100.0 * threshold_px / focal_px\n",
       ("tests/frontend/test_frontend_ransac.py",), why="RANSAC accepts every match"),
+    M("frontend_keeps_ransac_rejects", "frontend", "visfm_gtsam/frontend/tracker.py",
+      "            ok[idx[~inl]] = False\n", "            pass\n",
+      ("tests/frontend/test_frontend_synthetic.py", "-k", "ransac_rejects"),
+      why="the tracker keeps the matches its RANSAC rejected"),
 ]
 
 
