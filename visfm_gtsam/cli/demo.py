@@ -41,13 +41,8 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
 
     cfg = load_vio_config(config_file, overrides)
     out = _output_path(out)
-    fbar = None
-    if progress and recording is None:
-        from tqdm import tqdm
-
-        def fbar(it):
-            return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="front end")
-    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, progress=fbar, stream=True) \
+    # images: the front end runs in its own process while the frames are consumed (one progress bar below)
+    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True) \
         if recording is None else recording
     bar = None
     if progress:

@@ -34,6 +34,24 @@ def data_error(path, what: str, expected: str, actual: str, hint: str = "") -> D
     return DataFormatError(f"{path}: {what}", expected, actual, hint)
 
 
+def write_text_file(path: Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path``, gzip-compressed for a ``.gz`` suffix; an OSError becomes an
+    InputError naming the path."""
+    import gzip
+
+    from ..errors import InputError
+
+    try:
+        if path.suffix == ".gz":
+            with gzip.open(path, "wt", encoding="utf-8") as fh:
+                fh.write(text)
+        else:
+            path.write_text(text, encoding="utf-8")
+    except OSError as exc:
+        raise InputError("path", "a writable file path", f"{path} ({type(exc).__name__}: {exc})") from None
+    return path
+
+
 def find_file(path, *, gz: bool = True) -> Path:
     """``path`` itself, else ``path + ".gz"`` when ``gz``; raise if neither is a file."""
     p = Path(path)

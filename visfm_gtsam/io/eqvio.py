@@ -34,8 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..types import MAX_NORMALIZED_COORD, Camera, ImuData, Observations, Rig
-from ._common import as_path, check_imu, check_increasing, data_error, find_file, parse_table
+from .._checks import describe
+from ..errors import InputError
+from ..lie import quat_to_rot, rot_to_quat
+from ..types import MAX_NORMALIZED_COORD, Camera, Frame, ImuData, Observations, Rig
+from ._common import as_path, check_imu, check_increasing, data_error, find_file, parse_table, write_text_file
 
 __all__ = ["EqvioData", "read_eqvio", "write_eqvio", "default_eqvio_path", "EQVIO_FILENAME"]
 
@@ -124,8 +127,6 @@ def _meta_camera(path, meta: dict, lines: dict, prefix: str) -> Camera:
     if abs(qn - 1.0) > 1e-3:
         raise data_error(path, f"meta '{prefix}T_ci_q*'", "a unit quaternion (|q| = 1 within 1e-3)",
                          f"|q| = {qn:.6g}")
-    from ..lie import quat_to_rot
-
     T = np.eye(4)
     T[:3, :3] = quat_to_rot(q / qn)[0]
     T[:3, 3] = (tx, ty, tz)
@@ -297,21 +298,10 @@ def write_eqvio(path, *, imu: ImuData, rig: Rig, frames, t0_abs: float = 0.0, me
     ``cam`` and ``t_obs`` are written (see the module doc).  ``.csv.gz`` is gzip-compressed.
     Numbers at full precision (round trip exact).  Returns the path.
     """
-    import gzip
-
-    from ..lie import rot_to_quat
-    from ..types import Frame
-
     path = as_path(path)
     if not isinstance(imu, ImuData):
-        from .._checks import describe
-        from ..errors import InputError
-
         raise InputError("imu", "an ImuData", describe(imu))
     if not isinstance(rig, Rig):
-        from .._checks import describe
-        from ..errors import InputError
-
         raise InputError("rig", "a Rig", describe(rig))
     header = ("row_type,t_abs,t_rel,seq,frame_idx,landmark_id,gx,gy,gz,ax,ay,az,bgx,bgy,bgz,bax,bay,baz,"
               "u_norm,v_norm,key,value,cam,t_obs")
@@ -328,8 +318,6 @@ def write_eqvio(path, *, imu: ImuData, rig: Rig, frames, t0_abs: float = 0.0, me
     for c, camera in enumerate(rig.cameras):
         pre = "" if c == 0 else f"cam{c}."
         if camera.K is None:
-            from ..errors import InputError
-
             raise InputError(f"rig.cameras[{c}].K", "intrinsics (the file stores fx, fy, cx, cy)", "None")
         q = rot_to_quat(camera.R_imu_cam)
         vals = dict(camera_fx=camera.K[0, 0], camera_fy=camera.K[1, 1], camera_cx=camera.K[0, 2],
@@ -352,9 +340,6 @@ def write_eqvio(path, *, imu: ImuData, rig: Rig, frames, t0_abs: float = 0.0, me
                          ay=repr(float(a[1])), az=repr(float(a[2]))))
     for k, f in enumerate(frames):
         if not isinstance(f, Frame):
-            from .._checks import describe
-            from ..errors import InputError
-
             raise InputError("frames", "Frame objects", describe(f))
         ta = repr(float(f.t + t0_abs))
         tr = repr(float(f.t))
@@ -363,13 +348,7 @@ def write_eqvio(path, *, imu: ImuData, rig: Rig, frames, t0_abs: float = 0.0, me
                              landmark_id=str(int(f.point_id[n])), u_norm=repr(float(f.xy[n, 0])),
                              v_norm=repr(float(f.xy[n, 1])), cam=str(int(f.cam[n])),
                              t_obs=repr(float(f.t_obs[n]))))
-    text = "\n".join(lines) + "\n"
-    if path.suffix == ".gz":
-        with gzip.open(path, "wt", encoding="utf-8") as fh:
-            fh.write(text)
-    else:
-        path.write_text(text, encoding="utf-8")
-    return path
+    return write_text_file(path, "\n".join(lines) + "\n")
 
 
 _W_INDEX = {k: i for i, k in enumerate(

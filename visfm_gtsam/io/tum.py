@@ -11,7 +11,6 @@ when reading; a ``.gz`` name is gzip-compressed/decompressed.
 
 from __future__ import annotations
 
-import gzip
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +19,7 @@ import numpy as np
 from .._checks import float_array
 from ..errors import InputError
 from ..lie import quat_to_rot, rot_to_quat
-from ._common import as_path, check_increasing, data_error, find_file, parse_table, read_text
+from ._common import as_path, check_increasing, data_error, find_file, parse_table, read_text, write_text_file
 
 __all__ = ["TumTrajectory", "read_tum", "write_tum"]
 
@@ -95,15 +94,7 @@ def write_tum(path, t, p, R_or_q, comment: str | None = None) -> Path:
     text = "".join(" ".join(repr(float(x)) for x in r) + "\n" for r in rows)
     if comment:
         text = "".join(f"# {line}\n" for line in str(comment).splitlines()) + text
-    try:
-        if path.suffix == ".gz":
-            with gzip.open(path, "wt", encoding="utf-8") as fh:
-                fh.write(text)
-        else:
-            path.write_text(text, encoding="utf-8")
-    except OSError as exc:
-        raise InputError("path", "a writable file path", f"{path} ({type(exc).__name__}: {exc})") from None
-    return path
+    return write_text_file(path, text)
 
 
 def read_tum(path) -> TumTrajectory:
