@@ -108,7 +108,8 @@ def test_fisheye_stereo_runs_end_to_end(tmp_path, capsys):
     out = tmp_path / "traj.txt"
     assert main(["vio", str(folder), "--out", str(out), "--quiet", "--no-plots"]) == 0
     capsys.readouterr()
-    assert _ate(folder, out) < 0.03  # measured 0.007 m at 512 x 512 (target 0.05)
+    assert _ate(folder, out) < 0.03  # measured 0.010 m (target 0.05); 0.004 m at 512 x 512 over 6 s
+    # (python scripts/render_sequence.py F --fisheye --duration 6 --seed 5 && visfm vio F)
 
 
 def test_real_static_frames_init_answers_zero_velocity_and_the_accelerometer_gravity(capsys):
