@@ -1,23 +1,27 @@
 #!/usr/bin/env python
-"""Closed-form timing, measured side by side in one run.
+"""Closed-form timing: p2o (compiled and numpy reference) and o2o, measured side by side in one run.
 
-Prints:
-1. median wall time of p2o (compiled and numpy reference) and o2o for 5- and
-   7-frame stereo windows with ~200 tracked points and an 800 Hz IMU, with the
-   split IMU integration / build / solve and the ratio o2o / p2o;
-2. p2o time versus the number of observations (500 ... 20 000) and the time
-   per 1000 observations (flat = linear growth).
+Every call is the public ``solve_p2o`` / ``solve_o2o`` (argument checks, IMU integration, build,
+solve, back-substitution, gates, result), warm (kernels loaded before timing).  Calls are
+interleaved window by window, the order rotated every repeat, so that machine load affects every
+solver alike.  Prints:
 
-Every solver call is the public ``solve_*`` (IMU integration + build + solve +
-back-substitution + gates).  Calls of the solvers are interleaved window by
-window so that machine load affects them equally.
+1. per window size (5 and 7 stereo frames with ~200 tracked points, 7 frames with ~700 points, i.e.
+   ~9 000 observations): the median wall time of the call, its split from the solver's own
+   diagnostics (IMU integration / build / solve incl. back-substitution / gates' numbers and
+   evaluation) and the rest of the wall time (Python overhead: checks, result), and o2o / solver;
+2. wall time versus the number of observations (500 ... 20 000) for the three solvers and a linear
+   fit per solver (intercept, slope per observation, largest relative deviation from the line).
 
-    python scripts/bench_closed_form.py [--windows 40] [--repeat 5] [--seed 0]
+The last line is one JSON object with the medians and the ratios.
+
+    python scripts/bench_closed_form.py [--windows 40] [--repeat 5] [--seed 0] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import numpy as np
@@ -28,10 +32,12 @@ from visfm_gtsam.warmup import warm_up
 from visfm_gtsam.sim import SimSequence, make_rig, walking_trajectory
 
 SOLVERS = {
-    "p2o": lambda w: solve_p2o(w, gates=NO_GATES),
+    "p2o": lambda w: solve_p2o(w, gates=NO_GATES, backend="numba"),
     "p2o-numpy": lambda w: solve_p2o(w, gates=NO_GATES, backend="numpy"),
     "o2o": lambda w: solve_o2o(w, gates=NO_GATES),
 }
+SIZES = ((5, 200), (7, 200), (7, 700))       # (frames, points)
+SWEEP = (40, 100, 200, 400, 800, 1600)       # points, 7 frames
 
 
 def windows(seq, n_frames, n_points, count, rng, sigma_px=0.3):
@@ -41,18 +47,22 @@ def windows(seq, n_frames, n_points, count, rng, sigma_px=0.3):
 
 
 def time_calls(ws, solvers, repeat):
-    """Median seconds per call and median split per solver, interleaved."""
-    times = {k: [] for k in solvers}
-    split = {k: [] for k in solvers}
+    """Per solver: median wall s, and median (integrate, build, solve, gates, overhead) s; interleaved."""
+    names = list(solvers)
+    wall = {k: [] for k in names}
+    split = {k: [] for k in names}
     for w in ws:
-        for _ in range(repeat):
-            for name, f in solvers.items():
+        for rep in range(repeat):
+            k = rep % len(names)
+            for name in names[k:] + names[:k]:
                 t = time.perf_counter()
-                r = f(w)
-                times[name].append(time.perf_counter() - t)
+                r = solvers[name](w)
+                dt = time.perf_counter() - t
                 d = r.diagnostics
-                split[name].append((d.t_integrate, d.t_build, d.t_solve))
-    return ({k: float(np.median(v)) for k, v in times.items()},
+                parts = (d.t_integrate, d.t_build, d.t_solve, d.t_gates)
+                wall[name].append(dt)
+                split[name].append(parts + (dt - sum(parts),))
+    return ({k: float(np.median(v)) for k, v in wall.items()},
             {k: np.median(np.array(v), axis=0) for k, v in split.items()})
 
 
@@ -61,48 +71,61 @@ def main(argv=None) -> int:
     ap.add_argument("--windows", type=int, default=40)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true", help="print only the JSON object")
     args = ap.parse_args(argv)
+    out = (lambda *a, **k: None) if args.json else print
+    solvers = dict(SOLVERS)
     if numba_available():
         warm_up()
+    else:
+        solvers.pop("p2o")
+    main_name = "p2o" if "p2o" in solvers else "p2o-numpy"
     rng = np.random.default_rng(args.seed)
     seq = SimSequence(walking_trajectory(np.random.default_rng(args.seed + 1)), make_rig(stereo=True),
                       duration=13.0, imu_rate=800.0)
-    solvers = dict(SOLVERS)
-    if not numba_available():
-        solvers.pop("p2o-numpy")
-    print(f"seed {args.seed}; {args.windows} windows x {args.repeat} repeats; stereo VGA 30 Hz, IMU 800 Hz, "
-          f"N_f = 3, ~200 points, sigma_u = 0.3 px; numba {'on' if numba_available() else 'off'}")
-    print()
-    print("| frames | obs (median) | solver | median ms | integrate ms | build ms | solve ms | o2o / solver |")
-    print("|---|---|---|---|---|---|---|---|")
-    for nf in (5, 7):
-        ws = windows(seq, nf, 200, args.windows, rng)
+    result = {"seed": args.seed, "windows": args.windows, "repeat": args.repeat, "sizes": [], "fit": {}}
+    out(f"seed {args.seed}; {args.windows} windows x {args.repeat} repeats; stereo VGA 30 Hz, IMU 800 Hz, "
+        f"N_f = 3, sigma_u = 0.3 px; numba {'on' if numba_available() else 'off'}")
+    out()
+    out("| frames | obs (median) | solver | median ms | integrate | build | solve | gates | Python | o2o / solver |")
+    out("|---|---|---|---|---|---|---|---|---|---|")
+    for nf, n_points in SIZES:
+        ws = windows(seq, nf, n_points, args.windows, rng)
         n_obs = int(np.median([len(w.obs) for w in ws]))
         med, split = time_calls(ws, solvers, args.repeat)
         for name in solvers:
             s = split[name] * 1e3
-            print(f"| {nf} | {n_obs} | {name} | {med[name] * 1e3:.3f} | {s[0]:.3f} | {s[1]:.3f} | {s[2]:.3f} | "
-                  f"{med['o2o'] / med[name]:.2f} |")
-    print()
-    print("p2o time versus number of observations (7 stereo frames):")
-    print()
-    print("| points | obs (median) | p2o ms | us per 1000 obs | p2o-numpy ms | o2o ms |")
-    print("|---|---|---|---|---|---|")
+            out(f"| {nf} | {n_obs} | {name} | {med[name] * 1e3:.3f} | {s[0]:.3f} | {s[1]:.3f} | {s[2]:.3f} | "
+                f"{s[3]:.3f} | {s[4]:.3f} | {med['o2o'] / med[name]:.2f} |")
+        result["sizes"].append({"frames": nf, "points": n_points, "obs": n_obs,
+                                "ms": {k: v * 1e3 for k, v in med.items()},
+                                "o2o_over_p2o": med["o2o"] / med[main_name]})
+    out()
+    out("time versus number of observations (7 stereo frames), ms:")
+    out()
+    out("| points | obs (median) | " + " | ".join(solvers) + " | o2o / p2o |")
+    out("|---|---|" + "---|" * len(solvers) + "---|")
     rows = []
-    for n_points in (40, 100, 200, 400, 800, 1600):
+    for n_points in SWEEP:
         ws = windows(seq, 7, n_points, max(args.windows // 4, 5), rng)
         n_obs = int(np.median([len(w.obs) for w in ws]))
         med, _ = time_calls(ws, solvers, args.repeat)
-        rows.append((n_obs, med["p2o"]))
-        print(f"| {n_points} | {n_obs} | {med['p2o'] * 1e3:.3f} | {med['p2o'] / n_obs * 1e9:.1f} | "
-              f"{med.get('p2o-numpy', float('nan')) * 1e3:.3f} | {med['o2o'] * 1e3:.3f} |")
+        rows.append((n_obs, med))
+        out(f"| {n_points} | {n_obs} | " + " | ".join(f"{med[k] * 1e3:.3f}" for k in solvers)
+            + f" | {med['o2o'] / med[main_name]:.2f} |")
     obs = np.array([r[0] for r in rows], float)
-    tms = np.array([r[1] for r in rows])
-    slope, icpt = np.polyfit(obs, tms, 1)
-    fit = slope * obs + icpt
-    print()
-    print(f"linear fit: {icpt * 1e3:.3f} ms + {slope * 1e9:.1f} ns/obs; max relative deviation from the "
-          f"line {np.max(np.abs(tms - fit) / tms) * 100:.1f} %")
+    out()
+    out("linear fit t = intercept + slope x observations:")
+    out()
+    out("| solver | intercept ms | slope ns/obs | max deviation from the line |")
+    out("|---|---|---|---|")
+    for name in solvers:
+        tms = np.array([r[1][name] for r in rows])
+        slope, icpt = np.polyfit(obs, tms, 1)
+        dev = float(np.max(np.abs(tms - (slope * obs + icpt)) / tms))
+        out(f"| {name} | {icpt * 1e3:.3f} | {slope * 1e9:.1f} | {dev * 100:.1f} % |")
+        result["fit"][name] = {"intercept_ms": icpt * 1e3, "slope_ns_per_obs": slope * 1e9, "max_dev": dev}
+    print(json.dumps(result))
     return 0
 
 

@@ -37,8 +37,9 @@ from .errors import InputError
 __all__ = ["resolve", "numba_available", "kernels_cached", "mark_warm", "BACKENDS"]
 
 BACKENDS = ("numpy", "numba")
-_KERNELS = ("build_grid", "integrate", "eval_terms", "eval_velocity", "point_index", "p2o_accumulate",
-            "p2o_backsubstitute", "rotation_stats")
+#: (module, kernel) pairs whose cache entries make the compiled path ready (the entry points the library calls)
+_KERNELS = (("_kernels", "build_grid"), ("_kernels", "integrate"), ("_kernels", "eval_terms"),
+            ("_kernels", "eval_velocity"), ("_kernels", "rotation_stats"), ("_p2o_kernels", "p2o_solve"))
 _numba_ok: bool | None = None
 _auto: str | None = None          # decided automatic backend
 _warm_proc = None                 # background compilation process
@@ -60,9 +61,10 @@ def kernels_cached() -> bool | None:
     if not numba_available():
         return False
     try:
-        from . import _kernels
+        import importlib
 
-        return all(bool(getattr(_kernels, name)._cache._cache_file._load_index()) for name in _KERNELS)
+        return all(bool(getattr(importlib.import_module(f"{__package__}.{mod}"), name)._cache._cache_file._load_index())
+                   for mod, name in _KERNELS)
     except Exception:  # pragma: no cover - numba internals differ between versions
         return None
 

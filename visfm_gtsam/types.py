@@ -210,15 +210,25 @@ class Rig:
     def __getitem__(self, i) -> Camera:
         return self.cameras[i]
 
-    @property
+    @functools.cached_property
     def R_imu_cam(self) -> np.ndarray:
-        """(C, 3, 3) camera rotations in the IMU frame."""
-        return np.stack([c.R_imu_cam for c in self.cameras])
+        """(C, 3, 3) camera rotations in the IMU frame (read-only)."""
+        R = np.stack([c.R_imu_cam for c in self.cameras])
+        R.setflags(write=False)
+        return R
 
-    @property
+    @functools.cached_property
     def p_imu_cam(self) -> np.ndarray:
-        """(C, 3) camera positions in the IMU frame, m."""
-        return np.stack([c.p_imu_cam for c in self.cameras])
+        """(C, 3) camera positions in the IMU frame, m (read-only)."""
+        p = np.stack([c.p_imu_cam for c in self.cameras])
+        p.setflags(write=False)
+        return p
+
+    @functools.cached_property
+    def baseline(self) -> float:
+        """Largest distance between the first camera and another one, m (0 for a single camera)."""
+        p = self.p_imu_cam
+        return float(np.linalg.norm(p - p[0], axis=1).max())
 
 
 # ------------------------------------------------------------------ observations
@@ -569,7 +579,7 @@ class Window:
             raise InputError("window.imu.t", f"no gap between IMU samples longer than {gap:.4g} s",
                              f"a gap of {dts[j]:.4g} s at t = {imu.t[i0 + j]!r}")
 
-    @property
+    @functools.cached_property
     def t_end(self) -> float:
         """Latest observation time, s."""
         return float(self.obs.t.max())
@@ -632,7 +642,11 @@ class ClosedFormDiagnostics:
     the caller's count, inliers and outliers); n_outliers: how many of them the
     outlier stage rejected; outlier_iterations: its re-solves;
     outlier_threshold_px: its final threshold on the angular reprojection
-    error, pixel equivalents (NaN without the stage).  Times in seconds.
+    error, pixel equivalents (NaN without the stage).  Times in seconds:
+    t_integrate (IMU integration), t_build (reduced system), t_solve (reduced
+    solve and back-substitution of points, depths and residuals), t_gates (the
+    numbers the gates need and their evaluation), t_total (the whole call,
+    argument checks and result included; the rest is Python overhead).
     """
 
     cond: float = float("nan")
@@ -652,6 +666,7 @@ class ClosedFormDiagnostics:
     t_integrate: float = 0.0
     t_build: float = 0.0
     t_solve: float = 0.0
+    t_gates: float = 0.0
     t_total: float = 0.0
 
 

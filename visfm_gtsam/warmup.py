@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from .backend import mark_warm, numba_available
-from .closed_form import NO_GATES, solve_p2o
+from .closed_form import NO_GATES, solve_o2o, solve_p2o
 from .kinematics import ImuKinematics
 from .sim import SimSequence, make_rig, walking_trajectory
 
@@ -29,6 +29,7 @@ def warm_up() -> None:
         w = seq.window(1, 5, 2, rng=np.random.default_rng(1), n_points=16).window
         for acc_bias in (False, True):
             solve_p2o(w, acc_bias=acc_bias, gates=NO_GATES, backend="numba")
+        solve_o2o(w, gates=NO_GATES, backend="numba")  # its IMU integration and rotation statistics
         kin = ImuKinematics(w.imu, w.t0, w.t_end, backend="numba")
         for times in (w.obs.t, np.array(w.obs.t)):  # read-only (data model) and writable query times
             kin.at(times)

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from visfm_gtsam import InputError, solve_p2o
+from visfm_gtsam import NO_GATES, InputError, Observations, Status, solve_p2o
 from visfm_gtsam.backend import numba_available, resolve
+from visfm_gtsam.closed_form.p2o import solve_p2o_residuals
 from visfm_gtsam.kinematics import ImuKinematics
 from visfm_gtsam.sim import ImuNoise
 
@@ -36,6 +37,75 @@ def test_p2o_backends_agree(acc_bias, gravity, kind):
                  "acc_excitation"):
         assert np.isclose(getattr(da, name), getattr(db, name), rtol=1e-6), name
     assert a.status == b.status
+
+
+def _agree(w, tol=1e-9, **kw):
+    """Both backends on one window: state, structure, residuals and every diagnostic agree."""
+    a, ra = solve_p2o_residuals(w, backend="numpy", **kw)
+    b, rb = solve_p2o_residuals(w, backend="numba", **kw)
+    assert a.status == b.status and a.reason.split(" ")[0] == b.reason.split(" ")[0]
+    for name in ("v0", "g0", "acc_bias", "gyro_bias"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert np.array_equal(np.isnan(x), np.isnan(y)) and np.allclose(x, y, atol=tol, equal_nan=True), name
+    assert np.array_equal(a.point_ids, b.point_ids)
+    for x, y in ((a.points, b.points), (a.depths, b.depths), (ra, rb)):
+        assert np.allclose(x, y, atol=1e-6, equal_nan=True)
+    da, db = a.diagnostics, b.diagnostics
+    for name in ("cond", "cheirality", "residual_rms", "parallax_deg", "rotation_deg", "rotation_axes_deg",
+                 "acc_excitation"):
+        assert np.isclose(getattr(da, name), getattr(db, name), rtol=1e-6, equal_nan=True), name
+    assert np.allclose(da.gravity_unconstrained, db.gravity_unconstrained, atol=1e-6, equal_nan=True)
+    for name in ("cond", "cheirality", "residual_rms", "parallax_deg", "rotation_deg", "rotation_axes_deg",
+                 "acc_excitation", "t_integrate", "t_build", "t_solve", "t_gates", "t_total"):
+        assert type(getattr(da, name)) is float and type(getattr(db, name)) is float, name  # CSV/JSON-ready
+    assert (da.n_points, da.n_frames, da.n_observations) == (db.n_points, db.n_frames, db.n_observations)
+    return a, b
+
+
+def test_p2o_backends_agree_with_known_gyro_bias_and_sparse_point_ids():
+    """A gyroscope bias removed before integration, and point ids far apart (the sorting branch of the
+    compiled point index instead of its lookup table)."""
+    seq = make_sequence(seed=63, noise=ImuNoise(gyro_bias=(0.01, -0.02, 0.015)))
+    w = seq.window(20, 7, 3, rng=np.random.default_rng(4), sigma_px=0.3).window
+    o = w.obs
+    w = w.with_obs(Observations(o.t, o.cam, o.point_id * 1_000_003 + 7, o.xy, o.frame_t))
+    a, b = _agree(w, gyro_bias=[0.01, -0.02, 0.015])
+    assert a.ok and np.allclose(b.gyro_bias, [0.01, -0.02, 0.015])
+
+
+def test_p2o_backends_agree_on_points_without_parallax():
+    """A point seen by both cameras of the stereo rig at one time along the same bearing (a point at
+    infinity): its rays are parallel, the per-point block ``sum P`` has rank 2 and both backends take its
+    pseudo-inverse."""
+    seq = make_sequence(seed=64)
+    w = seq.window(30, 5, 3, rng=np.random.default_rng(5), sigma_px=0.0).window
+    R_ic = w.rig.R_imu_cam
+    assert np.allclose(R_ic[0], R_ic[1])  # same orientation: same xy = same ray in the RCS
+    o = w.obs
+    i = int(np.flatnonzero(o.cam == 0)[0])
+    extra = Observations(np.r_[o.t, o.t[i], o.t[i]], np.r_[o.cam, 0, 1], np.r_[o.point_id, 10 ** 6, 10 ** 6],
+                         np.r_[o.xy, o.xy[[i, i]]], np.r_[o.frame_t, o.frame_t[i], o.frame_t[i]])
+    u = np.r_[o.xy[i], 1.0]
+    u /= np.linalg.norm(u)
+    assert np.linalg.matrix_rank(2 * (np.eye(3) - np.outer(u, u))) == 2
+    _agree(w.with_obs(extra), gates=NO_GATES)
+
+
+@pytest.mark.parametrize("n_frames", [2, 3])
+def test_p2o_backends_agree_on_failing_windows(n_frames):
+    """Too few frames (a singular reduced system) and a minimal one: same status, same NaNs, no exception."""
+    seq = make_sequence(seed=65, stereo=False)
+    w = seq.window(10, n_frames, 3, rng=np.random.default_rng(6), sigma_px=0.3).window
+    a, b = _agree(w, tol=1e-6)
+    assert not b.ok and b.status in (Status.TOO_FEW_FRAMES, Status.ILL_CONDITIONED)
+
+
+def test_compiled_timing_split_adds_up():
+    seq = make_sequence(seed=66)
+    w = seq.window(25, 7, 3, rng=np.random.default_rng(7), sigma_px=0.3).window
+    d = solve_p2o(w, backend="numba").diagnostics
+    parts = (d.t_integrate, d.t_build, d.t_solve, d.t_gates)
+    assert all(p > 0 for p in parts) and sum(parts) <= d.t_total
 
 
 def test_kinematics_backends_agree():

@@ -6,21 +6,51 @@ other unknowns are eliminated by their own normal equations, and the sphere is s
 Fibonacci grid followed by a local polish in spherical angles.  Cases: random quadratics whose Schur
 complement in g is strongly anisotropic (where "scale the free solution to gamma" is visibly wrong),
 the hard case of the trust-region subproblem (the free solution orthogonal to the smallest eigenvector,
-inside the sphere), and the reduced systems of real windows.
+inside the sphere), and the reduced systems of real windows.  Every case runs on both implementations: the
+numpy reference (:func:`solve_reduced`) and its compiled port (``_p2o_kernels.reduced_solve``).
 """
 
 import numpy as np
 import pytest
 from scipy.optimize import minimize
 
+from visfm_gtsam.backend import numba_available
 from visfm_gtsam.closed_form.common import make_kinematics, prepare
-from visfm_gtsam.closed_form.gravity import solve_reduced, sphere_constrained_min
+from visfm_gtsam.closed_form.gravity import QuadraticSolution, solve_reduced, sphere_constrained_min
 from visfm_gtsam.closed_form.p2o import p2o_system
 from visfm_gtsam.sim import ImuNoise
 
 from conftest import make_sequence
 
 GAMMA = 9.81
+
+
+def _compiled_solve_reduced(A, b, gamma, hint=None, biased=False):
+    from visfm_gtsam import _p2o_kernels
+
+    z, z_free, zi, cond, mu, ok = _p2o_kernels.reduced_solve(
+        np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(b, dtype=float),
+        np.nan if gamma is None else float(gamma), np.zeros(3) if hint is None else np.asarray(hint, dtype=float),
+        biased)
+    return QuadraticSolution(z, z_free, zi, cond, mu, ok)
+
+
+def _compiled_sphere_min(M, m, gamma, hint=None):
+    from visfm_gtsam import _p2o_kernels
+
+    return _p2o_kernels._sphere_min(np.asarray(M, dtype=float), np.asarray(m, dtype=float), float(gamma),
+                                    np.zeros(3) if hint is None else np.asarray(hint, dtype=float))
+
+
+_NUMBA = pytest.mark.skipif(not numba_available(), reason="numba not installed")
+
+
+@pytest.fixture(params=[pytest.param("numpy"), pytest.param("numba", marks=_NUMBA)])
+def impl(request):
+    """(solve_reduced, sphere_constrained_min) of the numpy reference or of the compiled kernels."""
+    if request.param == "numpy":
+        return solve_reduced, sphere_constrained_min
+    return _compiled_solve_reduced, _compiled_sphere_min
 
 
 def _free_map(biased: bool):
@@ -109,8 +139,8 @@ def _system_with_schur(rng, biased, d, beta, gamma=GAMMA):
     return A, b, Q
 
 
-def _check_against_brute_force(A, b, biased, hint=None, gamma=GAMMA):
-    sol = solve_reduced(A, b, gamma, hint=hint, biased=biased)
+def _check_against_brute_force(solve, A, b, biased, hint=None, gamma=GAMMA):
+    sol = solve(A, b, gamma, hint=hint, biased=biased)
     assert sol.ok
     g = sol.z[3:6]
     assert abs(np.linalg.norm(g) - gamma) < 1e-12 * gamma
@@ -127,7 +157,7 @@ def _check_against_brute_force(A, b, biased, hint=None, gamma=GAMMA):
 
 @pytest.mark.parametrize("biased", [False, True], ids=["unbiased", "biased"])
 @pytest.mark.parametrize("outside", [True, False], ids=["free_outside", "free_inside"])
-def test_ordinary_case_matches_brute_force(biased, outside):
+def test_ordinary_case_matches_brute_force(biased, outside, impl):
     rng = np.random.default_rng(11 if outside else 12)
     # anisotropic Schur complement: scaling the free solution to gamma is far from the constrained optimum
     beta = rng.normal(size=3)
@@ -135,7 +165,7 @@ def test_ordinary_case_matches_brute_force(biased, outside):
     r = np.linalg.norm(beta / d)
     beta *= (1.4 if outside else 0.6) * GAMMA / r
     A, b, Q = _system_with_schur(rng, biased, d, beta)
-    sol, g_bf, j_sol, j_bf, J = _check_against_brute_force(A, b, biased)
+    sol, g_bf, j_sol, j_bf, J = _check_against_brute_force(impl[0], A, b, biased)
     assert np.linalg.norm(sol.z[3:6] - g_bf) < 1e-4 * GAMMA
     # the free solution scaled to the sphere is clearly worse: this is what the exact minimiser buys
     g_f = sol.z_free[3:6]
@@ -144,7 +174,7 @@ def test_ordinary_case_matches_brute_force(biased, outside):
 
 
 @pytest.mark.parametrize("biased", [False, True], ids=["unbiased", "biased"])
-def test_hard_case_matches_brute_force(biased):
+def test_hard_case_matches_brute_force(biased, impl):
     """m orthogonal to the smallest eigenvector and the rest of the free solution inside the sphere."""
     rng = np.random.default_rng(21)
     d = np.array([2.0, 20.0, 200.0])
@@ -152,7 +182,7 @@ def test_hard_case_matches_brute_force(biased):
     beta = rest * (d - d[0])
     A, b, Q = _system_with_schur(rng, biased, d, beta)
     hint = Q[:, 0] + 0.1 * Q[:, 1]
-    sol, g_bf, j_sol, j_bf, J = _check_against_brute_force(A, b, biased, hint=hint)
+    sol, g_bf, j_sol, j_bf, J = _check_against_brute_force(impl[0], A, b, biased, hint=hint)
     g = sol.z[3:6]
     # two mirror minimisers +-tau e0 (same cost); the hint picks the one on its side
     assert min(np.linalg.norm(g - g_bf), np.linalg.norm(g - (2 * (Q[:, 1:] @ (Q[:, 1:].T @ g_bf)) - g_bf))) < 1e-4
@@ -160,14 +190,14 @@ def test_hard_case_matches_brute_force(biased):
     assert abs(sol.mu - d[0]) < 1e-9 * d[0] * 10
 
 
-def test_sphere_min_hard_case_direct():
+def test_sphere_min_hard_case_direct(impl):
     rng = np.random.default_rng(5)
     Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
     d = np.array([-1.0, 4.0, 9.0])
     rest = np.array([0.0, 0.5, 0.4])
     M = Q @ np.diag(d) @ Q.T
     m = Q @ (rest * (d - d[0]))
-    g, mu = sphere_constrained_min(M, m, 2.0, hint=Q[:, 0])
+    g, mu = impl[1](M, m, 2.0, hint=Q[:, 0])
 
     def J(x):
         X = np.atleast_2d(x)
@@ -180,7 +210,7 @@ def test_sphere_min_hard_case_direct():
 
 
 @pytest.mark.parametrize("biased", [False, True], ids=["unbiased", "biased"])
-def test_real_window_systems_match_brute_force(biased):
+def test_real_window_systems_match_brute_force(biased, impl):
     """The reduced systems p2o builds on noisy windows: the constrained solution is the sphere's minimum."""
     ba = (0.1, -0.06, 0.08) if biased else (0.0, 0.0, 0.0)
     seq = make_sequence(seed=31, noise=ImuNoise(acc_bias=ba, acc_noise_density=2e-3, gyro_noise_density=1.7e-4))
@@ -189,5 +219,38 @@ def test_real_window_systems_match_brute_force(biased):
     kin = make_kinematics(w, None, None, "numpy")
     prep = prepare(w, kin)
     A, b, _, _ = p2o_system(prep, 9 if biased else 6)
-    sol, g_bf, j_sol, j_bf, J = _check_against_brute_force(A, b, biased, hint=-prep.S_u[-1])
+    sol, g_bf, j_sol, j_bf, J = _check_against_brute_force(impl[0], A, b, biased, hint=-prep.S_u[-1])
     assert np.linalg.norm(sol.z[3:6] - g_bf) < 1e-3
+
+
+def test_sphere_min_zero_linear_term_takes_smallest_eigenvector_on_the_hint_side(impl):
+    """m = 0: every minimiser is +-gamma times the smallest eigenvector; the hint picks the sign."""
+    rng = np.random.default_rng(8)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    M = Q @ np.diag([0.5, 3.0, 7.0]) @ Q.T
+    for sign in (1.0, -1.0):
+        g, mu = impl[1](M, np.zeros(3), GAMMA, hint=sign * Q[:, 0] + 0.2 * Q[:, 2])
+        assert np.allclose(g, sign * GAMMA * Q[:, 0], atol=1e-12 * GAMMA)
+        assert mu == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("biased", [False, True], ids=["unbiased", "biased"])
+def test_unconstrained_and_singular_systems(biased, impl):
+    rng = np.random.default_rng(9)
+    n = 9 if biased else 6
+    A = _random_spd(rng, n, 2.0)
+    b = rng.normal(size=n)
+    sol = impl[0](A, b, None, biased=biased)
+    zi = np.linalg.solve(A, b)
+    assert sol.ok and sol.mu == 0.0 and np.allclose(sol.z_internal, zi, rtol=1e-12, atol=1e-12)
+    if biased:  # reported in the paper's parameters: g0 = (g0 - b_a) + b_a
+        assert np.allclose(sol.z[3:6], zi[3:6] + zi[6:9], atol=1e-12) and np.allclose(sol.z[6:9], zi[6:9])
+    assert np.array_equal(sol.z, sol.z_free)
+    assert sol.cond == pytest.approx(np.linalg.cond(A * (d := 1 / np.sqrt(np.diag(A)))[:, None] * d), rel=1e-8)
+    # a rank-deficient system is reported, not solved
+    U = rng.normal(size=(n, n - 1))
+    bad = impl[0](U @ U.T, b, GAMMA, biased=biased)
+    assert not bad.ok and np.all(np.isnan(bad.z)) and bad.cond > 1e14
+    nonfinite = A.copy()
+    nonfinite[0, 1] = nonfinite[1, 0] = np.nan
+    assert not impl[0](nonfinite, b, GAMMA, biased=biased).ok

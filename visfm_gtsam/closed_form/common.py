@@ -13,6 +13,7 @@ observations.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -22,7 +23,7 @@ from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..lie import so3_log
 from ..types import ClosedFormDiagnostics, ClosedFormResult, Status, Window
-from .gates import DEFAULT_GATES, QualityGates
+from .gates import BASELINE_MIN_M, DEFAULT_GATES, QualityGates, evaluate_gates
 
 __all__ = ["Prepared", "prepare", "make_kinematics", "segment_sum", "check_common_args"]
 
@@ -192,8 +193,9 @@ def rotation_diagnostics(kin, R_at_obs_times: np.ndarray | None = None) -> tuple
     return float(np.degrees(mx)), float(np.degrees(2.0 * np.sqrt(max(ev[1], 0.0))))
 
 
-def _acc_excitation(kin, window: Window, g0, b_a) -> float:
-    """RMS variation of the mean linear acceleration between consecutive frames, m/s^2."""
+def acc_excitation(kin, window: Window, b_a) -> float:
+    """RMS variation of the mean linear acceleration between consecutive frames, m/s^2 (b_a: the
+    estimated accelerometer bias or None); NaN for injected kinematics or fewer than 3 frames."""
     # the mean acceleration over [t_i, t_i+1] is (Vy_i+1 - Vy_i)/dt + g0: g0 drops out of the variation
     if not isinstance(kin, ImuKinematics):
         return float("nan")
@@ -210,107 +212,49 @@ def _acc_excitation(kin, window: Window, g0, b_a) -> float:
     return float(np.sqrt(np.einsum("ij,ij->", a, a) / a.shape[0]))
 
 
-def _rig_has_baseline(window: Window) -> bool:
-    p = window.rig.p_imu_cam
-    return bool(p.shape[0] > 1 and np.linalg.norm(p - p[0], axis=1).max() > 1e-3)
+def cheirality_of(z: np.ndarray, points: np.ndarray, depths: np.ndarray) -> tuple[float, bool]:
+    """(share of positive depths, whether z, points and depths are all finite); NaN share if not finite."""
+    finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(points)) and np.all(np.isfinite(depths)))
+    return (float(np.mean(depths > 0)) if finite else float("nan")), finite
 
 
-def evaluate_gates(gates: QualityGates, *, window: Window, n_points: int, acc_bias: bool,
-                   gamma: float | None, cond: float, cheirality: float, g_free: np.ndarray,
-                   excitation: float, rot_deg: float, rot_axes_deg: float,
-                   parallax_deg: float, acc_bias_est: np.ndarray | None = None,
-                   solved: bool = True) -> tuple[Status, str]:
-    """First failing gate (fixed order, the root cause first) and a reason listing every failure.
-
-    The gates up to the rotation ones depend only on the data (IMU, bearings,
-    counts), so with ``solved=False`` (singular or non-finite solve) they still
-    name the cause; otherwise the status is ILL_CONDITIONED.
-    """
-    fails: list[tuple[Status, str]] = []
-    multi = _rig_has_baseline(window)
-    need = gates.frames_needed(multi, acc_bias)
-    nf = window.n_frames
-    low_exc = np.isfinite(excitation) and excitation < gates.min_acc_excitation
-    if (not multi and rot_deg < gates.static_max_rotation_deg and low_exc
-            and parallax_deg < gates.min_parallax_deg):
-        fails.append((Status.STATIC, f"single camera at rest: rotation {rot_deg:.3g} deg < "
-                      f"{gates.static_max_rotation_deg:g} deg, acceleration variation {excitation:.3g} m/s^2, "
-                      f"parallax {parallax_deg:.3g} deg (v0 = 0 and g0 are determined, depths are not: "
-                      "use a static initialisation)"))
-    if nf < need:
-        fails.append((Status.TOO_FEW_FRAMES, f"{nf} frames, need {need} for a "
-                      f"{'multi-camera' if multi else 'single-camera'} {'biased' if acc_bias else 'unbiased'} model"))
-    if n_points < gates.min_points:
-        fails.append((Status.TOO_FEW_POINTS, f"{n_points} points, need {gates.min_points}"))
-    if parallax_deg < gates.min_parallax_deg:
-        fails.append((Status.LOW_PARALLAX, f"median parallax {parallax_deg:.3g} deg < {gates.min_parallax_deg:g} deg"))
-    if not multi and low_exc:
-        fails.append((Status.LOW_ACCELERATION, f"acceleration variation {excitation:.3g} m/s^2 < "
-                      f"{gates.min_acc_excitation:g} m/s^2 (scale unobservable for a single camera)"))
-    if acc_bias and rot_deg < gates.min_rotation_deg:
-        fails.append((Status.LOW_ROTATION, f"rotation {rot_deg:.3g} deg < {gates.min_rotation_deg:g} deg: "
-                      "accelerometer bias inseparable from gravity"))
-    elif acc_bias and gamma is None and rot_axes_deg < gates.min_rotation_axes_deg:
-        fails.append((Status.LOW_ROTATION, f"rotation about a second axis {rot_axes_deg:.3g} deg < "
-                      f"{gates.min_rotation_axes_deg:g} deg: the unconstrained biased model needs two axes"))
-    if not solved:
-        fails.append((Status.ILL_CONDITIONED, f"reduced system numerically singular (condition number {cond:.3g})"))
-        return fails[0][0], "; ".join(r for _, r in fails)
-    max_cond = gates.max_cond_biased if acc_bias else gates.max_cond
-    if not (cond <= max_cond):
-        fails.append((Status.ILL_CONDITIONED, f"condition number {cond:.3g} > {max_cond:.3g}"))
-    if acc_bias and acc_bias_est is not None and np.all(np.isfinite(acc_bias_est)):
-        nb = float(np.linalg.norm(acc_bias_est))
-        if nb > gates.max_acc_bias:
-            fails.append((Status.ILL_CONDITIONED, f"estimated accelerometer bias |b_a| = {nb:.3g} m/s^2 > "
-                          f"{gates.max_acc_bias:g} m/s^2: the window does not separate bias from gravity "
-                          "(more rotation or a longer window needed)"))
-    if np.isfinite(cheirality) and cheirality < gates.min_cheirality:
-        fails.append((Status.CHEIRALITY, f"{100 * (1 - cheirality):.3g} % negative depths "
-                      f"(allowed {100 * (1 - gates.min_cheirality):.3g} %)"))
-    gref = gamma if gamma is not None else None
-    if gref is not None and np.all(np.isfinite(g_free)):
-        dev = abs(np.linalg.norm(g_free) - gref) / gref
-        if dev > gates.max_gravity_deviation:
-            fails.append((Status.GRAVITY_MISMATCH, f"unconstrained |g0| = {np.linalg.norm(g_free):.4g} m/s^2 "
-                          f"deviates {100 * dev:.3g} % from {gref:g} "
-                          f"(allowed {100 * gates.max_gravity_deviation:.3g} %)"))
-    if not fails:
-        return Status.OK, ""
-    return fails[0][0], "; ".join(r for _, r in fails)
-
-
-def assemble(*, solver: str, window: Window, kin, z: np.ndarray, z_free: np.ndarray, cond: float,
+def assemble(*, solver: str, window: Window, z: np.ndarray, z_free: np.ndarray, cond: float,
              point_ids: np.ndarray, points: np.ndarray, depths: np.ndarray, residual_rms: float,
              acc_bias: bool, gamma: float | None, gyro_bias, gates: QualityGates | None, timings: tuple,
-             solved: bool, parallax: float, rotation: tuple[float, float],
+             solved: bool, cheirality: float, parallax: float, rotation: tuple[float, float], excitation: float,
              inliers=None, n_outliers: int = 0) -> ClosedFormResult:
-    """Gate the solution and pack it with its diagnostics."""
-    t_int, t_build, t_solve, t_start = timings
+    """Gate the solution and pack it with its diagnostics.
+
+    timings: (t_start, t_integrate, t_build, t_solve, t_gate_numbers) in s; the time of the gate
+    evaluation here is added to the last.  solved: the solve succeeded and every output is finite.
+    """
+    t_start, t_int, t_build, t_solve, t_gates = timings
+    t_eval = time.perf_counter()
     v0, g0 = z[0:3].copy(), z[3:6].copy()
     ba = z[6:9].copy() if acc_bias else np.zeros(3)
     g_free = z_free[3:6].copy() if z_free.shape[0] >= 6 else np.full(3, np.nan)
-    finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(points)) and np.all(np.isfinite(depths)))
-    cheir = float(np.mean(depths > 0)) if finite else float("nan")
     rot_deg, rot_axes = rotation
-    excitation = _acc_excitation(kin, window, g0, ba if acc_bias else None)
-    gates = DEFAULT_GATES if gates is None else gates
-    if not isinstance(gates, QualityGates):
+    if gates is None:
+        gates = DEFAULT_GATES
+    elif not isinstance(gates, QualityGates):
         raise InputError("gates", "a QualityGates or None", type(gates).__name__)
     n_obs = int(depths.shape[0])
-    status, reason = evaluate_gates(gates, window=window, n_points=int(point_ids.shape[0]), acc_bias=acc_bias,
-                                    gamma=gamma, cond=cond, cheirality=cheir, g_free=g_free,
-                                    excitation=excitation, rot_deg=rot_deg, rot_axes_deg=rot_axes,
-                                    parallax_deg=parallax, acc_bias_est=ba if acc_bias else None,
-                                    solved=bool(solved and finite))
+    n_points = int(point_ids.shape[0])
+    n_frames = int(window.n_frames)
+    status, reason = evaluate_gates(
+        gates, multi_camera=window.rig.baseline > BASELINE_MIN_M, n_frames=n_frames, n_points=n_points,
+        acc_bias=acc_bias, gamma=gamma, cond=cond, cheirality=cheirality,
+        g_free_norm=math.sqrt(float(g_free @ g_free)), excitation=excitation, rot_deg=rot_deg,
+        rot_axes_deg=rot_axes, parallax_deg=parallax,
+        acc_bias_norm=math.sqrt(float(ba @ ba)) if acc_bias else None, solved=solved)
     t_end = time.perf_counter()
     diag = ClosedFormDiagnostics(
-        cond=float(cond), cheirality=cheir, residual_rms=float(residual_rms), gravity_unconstrained=g_free,
+        cond=float(cond), cheirality=cheirality, residual_rms=float(residual_rms), gravity_unconstrained=g_free,
         acc_excitation=excitation, rotation_deg=rot_deg, rotation_axes_deg=rot_axes, parallax_deg=parallax,
-        n_observations=n_obs, n_points=int(point_ids.shape[0]), n_frames=int(window.n_frames),
+        n_observations=n_obs, n_points=n_points, n_frames=n_frames,
         n_outliers=int(n_outliers), t_integrate=t_int, t_build=t_build, t_solve=t_solve,
-        t_total=t_end - t_start)
-    bg = np.zeros(3) if gyro_bias is None else np.asarray(gyro_bias, dtype=float).copy()
+        t_gates=t_gates + (t_end - t_eval), t_total=t_end - t_start)
+    bg = np.zeros(3) if gyro_bias is None else np.array(gyro_bias, dtype=float)
     for a in (v0, g0, ba, points, depths):
         a.setflags(write=False)
     return ClosedFormResult(

@@ -92,14 +92,20 @@ windows for a single camera; a stereo rig gives 1-4 % at 0.46 s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
 from .._checks import describe, finite_scalar
 from ..errors import InputError
+from ..types import Status
 
-__all__ = ["QualityGates", "DEFAULT_GATES", "NO_GATES"]
+__all__ = ["QualityGates", "DEFAULT_GATES", "NO_GATES", "BASELINE_MIN_M", "evaluate_gates"]
+
+#: A rig whose cameras are more than this apart (m) measures scale itself (the single-camera gates
+#: do not apply to it).
+BASELINE_MIN_M = 1e-3
 
 
 @dataclass(frozen=True)
@@ -158,3 +164,71 @@ NO_GATES = QualityGates(min_frames=1, min_points=1, min_acc_excitation=0.0, min_
                         min_rotation_axes_deg=0.0, min_parallax_deg=0.0, max_cond=float("inf"),
                         min_cheirality=0.0, max_gravity_deviation=float("inf"), max_cond_biased=float("inf"),
                         max_acc_bias=float("inf"), static_max_rotation_deg=0.0)
+
+
+def _finite(x) -> bool:
+    return x is not None and math.isfinite(x)
+
+
+def evaluate_gates(gates: QualityGates, *, multi_camera: bool, n_frames: int, n_points: int, acc_bias: bool,
+                   gamma: float | None, cond: float, cheirality: float, g_free_norm: float,
+                   excitation: float, rot_deg: float, rot_axes_deg: float, parallax_deg: float,
+                   acc_bias_norm: float | None = None, solved: bool = True) -> tuple[Status, str]:
+    """First failing gate (fixed order, the root cause first) and a reason listing every failure.
+
+    Every input is a number the solver already computed (plain floats: both backends share this
+    logic).  g_free_norm: |g0| of the unconstrained solve (NaN if singular); acc_bias_norm: |b_a|
+    of the biased model (None without).  The gates up to the rotation ones depend only on the data
+    (IMU, bearings, counts), so with ``solved=False`` (singular or non-finite solve) they still name
+    the cause; otherwise the status is ILL_CONDITIONED.
+    """
+    fails: list[tuple[Status, str]] = []
+    multi = bool(multi_camera)
+    need = gates.frames_needed(multi, acc_bias)
+    nf = n_frames
+    low_exc = _finite(excitation) and excitation < gates.min_acc_excitation
+    if (not multi and rot_deg < gates.static_max_rotation_deg and low_exc
+            and parallax_deg < gates.min_parallax_deg):
+        fails.append((Status.STATIC, f"single camera at rest: rotation {rot_deg:.3g} deg < "
+                      f"{gates.static_max_rotation_deg:g} deg, acceleration variation {excitation:.3g} m/s^2, "
+                      f"parallax {parallax_deg:.3g} deg (v0 = 0 and g0 are determined, depths are not: "
+                      "use a static initialisation)"))
+    if nf < need:
+        fails.append((Status.TOO_FEW_FRAMES, f"{nf} frames, need {need} for a "
+                      f"{'multi-camera' if multi else 'single-camera'} {'biased' if acc_bias else 'unbiased'} model"))
+    if n_points < gates.min_points:
+        fails.append((Status.TOO_FEW_POINTS, f"{n_points} points, need {gates.min_points}"))
+    if parallax_deg < gates.min_parallax_deg:
+        fails.append((Status.LOW_PARALLAX, f"median parallax {parallax_deg:.3g} deg < {gates.min_parallax_deg:g} deg"))
+    if not multi and low_exc:
+        fails.append((Status.LOW_ACCELERATION, f"acceleration variation {excitation:.3g} m/s^2 < "
+                      f"{gates.min_acc_excitation:g} m/s^2 (scale unobservable for a single camera)"))
+    if acc_bias and rot_deg < gates.min_rotation_deg:
+        fails.append((Status.LOW_ROTATION, f"rotation {rot_deg:.3g} deg < {gates.min_rotation_deg:g} deg: "
+                      "accelerometer bias inseparable from gravity"))
+    elif acc_bias and gamma is None and rot_axes_deg < gates.min_rotation_axes_deg:
+        fails.append((Status.LOW_ROTATION, f"rotation about a second axis {rot_axes_deg:.3g} deg < "
+                      f"{gates.min_rotation_axes_deg:g} deg: the unconstrained biased model needs two axes"))
+    if not solved:
+        fails.append((Status.ILL_CONDITIONED, f"reduced system numerically singular (condition number {cond:.3g})"))
+        return fails[0][0], "; ".join(r for _, r in fails)
+    max_cond = gates.max_cond_biased if acc_bias else gates.max_cond
+    if not (cond <= max_cond):
+        fails.append((Status.ILL_CONDITIONED, f"condition number {cond:.3g} > {max_cond:.3g}"))
+    if acc_bias and _finite(acc_bias_norm):
+        if acc_bias_norm > gates.max_acc_bias:
+            fails.append((Status.ILL_CONDITIONED, f"estimated accelerometer bias |b_a| = {acc_bias_norm:.3g} m/s^2 > "
+                          f"{gates.max_acc_bias:g} m/s^2: the window does not separate bias from gravity "
+                          "(more rotation or a longer window needed)"))
+    if _finite(cheirality) and cheirality < gates.min_cheirality:
+        fails.append((Status.CHEIRALITY, f"{100 * (1 - cheirality):.3g} % negative depths "
+                      f"(allowed {100 * (1 - gates.min_cheirality):.3g} %)"))
+    if gamma is not None and _finite(g_free_norm):
+        dev = abs(g_free_norm - gamma) / gamma
+        if dev > gates.max_gravity_deviation:
+            fails.append((Status.GRAVITY_MISMATCH, f"unconstrained |g0| = {g_free_norm:.4g} m/s^2 "
+                          f"deviates {100 * dev:.3g} % from {gamma:g} "
+                          f"(allowed {100 * gates.max_gravity_deviation:.3g} %)"))
+    if not fails:
+        return Status.OK, ""
+    return fails[0][0], "; ".join(r for _, r in fails)

@@ -27,8 +27,9 @@ import scipy.sparse.linalg as spla
 
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
-from .common import (Prepared, assemble, bias_basis, camera_positions, check_common_args, gravity_hint,
-                     make_kinematics, parallax_deg, prepare, rotation_diagnostics, segment_sum)
+from .common import (Prepared, acc_excitation, assemble, bias_basis, camera_positions, check_common_args,
+                     cheirality_of, gravity_hint, make_kinematics, parallax_deg, prepare, rotation_diagnostics,
+                     segment_sum)
 from .gates import QualityGates
 from .gravity import QuadraticSolution, solve_reduced
 from .outliers import solve_with_outliers
@@ -137,11 +138,14 @@ def _solve_plain(window: Window, *, acc_bias: bool = False, gravity: float | Non
         points = np.full((prep.point_ids.shape[0], 3), np.nan)
         residual_rms = float("nan")
     t3 = time.perf_counter()
-    return assemble(solver="o2o", window=window, kin=kin, z=z, z_free=sol.z_free, cond=sol.cond,
+    cheirality, finite = cheirality_of(z, points, depths)
+    return assemble(solver="o2o", window=window, z=z, z_free=sol.z_free, cond=sol.cond,
                     point_ids=prep.point_ids, points=points, depths=depths, residual_rms=residual_rms,
                     acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
-                    timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=solved and sol.ok,
-                    parallax=parallax_deg(prep), rotation=rotation_diagnostics(kin, prep.R_u))
+                    solved=solved and sol.ok and finite, cheirality=cheirality, parallax=parallax_deg(prep),
+                    rotation=rotation_diagnostics(kin, prep.R_u),
+                    excitation=acc_excitation(kin, window, z[6:9] if acc_bias else None),
+                    timings=(t_start, t1 - t_start, t2 - t1, t3 - t2, time.perf_counter() - t3))
 
 
 #: o2o in the solver registry (see :mod:`.solvers`).

@@ -26,14 +26,16 @@ the exact-data solution is accurate to ~1e-12.  The result is mapped back.
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
-from .common import (Prepared, assemble, bias_basis, camera_positions, check_common_args, gravity_hint, inv_sym3,
-                     make_kinematics, parallax_deg, prepare, rotation_diagnostics, segment_sum)
+from .common import (Prepared, acc_excitation, assemble, bias_basis, camera_positions, check_common_args,
+                     cheirality_of, gravity_hint, inv_sym3, make_kinematics, parallax_deg, prepare,
+                     rotation_diagnostics, segment_sum)
 from .gates import QualityGates
 from .gravity import solve_reduced
 from .outliers import solve_with_outliers
@@ -166,44 +168,53 @@ def solve_p2o_residuals(window: Window, *, acc_bias: bool = False, gravity: floa
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
     backend = resolve(backend)
-    if kinematics is not None:
-        backend = "numpy"  # injected kinematics are evaluated through their own at()
-    kin = make_kinematics(window, kinematics, bg, backend)
-    t1 = time.perf_counter()
     nz = 9 if acc_bias else 6
-    if backend == "numba":
-        from .. import _kernels
-        obs = window.obs
-        pidx, point_ids, counts = _kernels.point_index(obs.point_id)
-        A, b, K, k, q, cc, Bobs, qsum = _kernels.p2o_accumulate(
-            obs.t, obs.cam, pidx, point_ids.shape[0], obs.xy, window.rig.R_imu_cam, window.rig.p_imu_cam,
-            window.t0, nz, *kin.arrays())
-        t2 = time.perf_counter()
-        sol = solve_reduced(A, b, gamma, hint=-kin.at(np.array([window.t_end])).S[0], biased=acc_bias)
-        points = K @ sol.z_internal - k
-        depths, r, par = _kernels.p2o_backsubstitute(obs.t, pidx, q, cc, Bobs, points, sol.z_internal,
-                                                     window.t0, qsum)
-        parallax = float(np.degrees(par))
-        rotation = rotation_diagnostics(kin)
-    else:
-        prep = prepare(window, kin)
-        point_ids = prep.point_ids
-        A, b, K, k = p2o_system(prep, nz)
-        t2 = time.perf_counter()
-        sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
-        points = K @ sol.z_internal - k
-        d = points[prep.pid_inv] - camera_positions(prep, sol.z)
-        depths = np.einsum("ni,ni->n", prep.q, d)
-        r = d - depths[:, None] * prep.q
-        parallax = parallax_deg(prep)
-        rotation = rotation_diagnostics(kin, prep.R_u)
+    if backend == "numba" and kinematics is None:
+        return _solve_compiled(window, nz, gamma, bg, gates, t_start)
+    # numpy reference (and any injected kinematics, evaluated through their own at())
+    kin = make_kinematics(window, kinematics, bg, "numpy")
+    t1 = time.perf_counter()
+    prep = prepare(window, kin)
+    A, b, K, k = p2o_system(prep, nz)
+    t2 = time.perf_counter()
+    sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
+    points = K @ sol.z_internal - k
+    d = points[prep.pid_inv] - camera_positions(prep, sol.z)
+    depths = np.einsum("ni,ni->n", prep.q, d)
+    r = d - depths[:, None] * prep.q
     residual_rms = float(np.sqrt(np.einsum("ni,ni->", r, r) / r.shape[0]))
     t3 = time.perf_counter()
-    res = assemble(solver="p2o", window=window, kin=kin, z=sol.z, z_free=sol.z_free, cond=sol.cond,
-                   point_ids=point_ids, points=points, depths=depths, residual_rms=residual_rms,
-                   acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates,
-                   timings=(t1 - t_start, t2 - t1, t3 - t2, t_start), solved=sol.ok,
-                   parallax=parallax, rotation=rotation)
+    cheirality, finite = cheirality_of(sol.z, points, depths)
+    res = assemble(solver="p2o", window=window, z=sol.z, z_free=sol.z_free, cond=sol.cond,
+                   point_ids=prep.point_ids, points=points, depths=depths, residual_rms=residual_rms,
+                   acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates, solved=sol.ok and finite,
+                   cheirality=cheirality, parallax=parallax_deg(prep), rotation=rotation_diagnostics(kin, prep.R_u),
+                   excitation=acc_excitation(kin, window, sol.z[6:9] if acc_bias else None),
+                   timings=(t_start, t1 - t_start, t2 - t1, t3 - t2, time.perf_counter() - t3))
+    return res, r
+
+
+_NO_GYRO_BIAS = np.zeros(3)
+_NO_GYRO_BIAS.setflags(write=False)
+
+
+def _solve_compiled(window: Window, nz: int, gamma: float | None, bg, gates, t_start: float):
+    """The compiled path: one call of :func:`visfm_gtsam._p2o_kernels.p2o_solve` (integration, build,
+    exact solve, back-substitution and the gates' numbers), then the gates and the result."""
+    from .. import _p2o_kernels
+
+    imu, obs, rig = window.imu, window.obs, window.rig
+    (z, z_free, cond, _, point_ids, points, depths, r, residual_rms, cheirality, finite, parallax, rot_max,
+     rot_axes, excitation, tk) = _p2o_kernels.p2o_solve(
+        imu.t, imu.gyro, imu.acc, _NO_GYRO_BIAS if bg is None else bg, window.t0, window.t_end, obs.t, obs.cam,
+        obs.point_id, obs.xy, rig.R_imu_cam, rig.p_imu_cam, window.frame_times, nz,
+        math.nan if gamma is None else gamma)
+    tk = tk.tolist()
+    res = assemble(solver="p2o", window=window, z=z, z_free=z_free, cond=cond, point_ids=point_ids, points=points,
+                   depths=depths, residual_rms=residual_rms, acc_bias=nz == 9, gamma=gamma, gyro_bias=bg,
+                   gates=gates, solved=finite, cheirality=cheirality, parallax=math.degrees(parallax),
+                   rotation=(math.degrees(rot_max), math.degrees(rot_axes)), excitation=excitation,
+                   timings=(t_start, tk[1] - tk[0], tk[2] - tk[1], tk[3] - tk[2], tk[4] - tk[3]))
     return res, r
 
 

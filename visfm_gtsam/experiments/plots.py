@@ -55,12 +55,13 @@ def plot_accuracy(summary: list[dict], path: Path, *, x: str, x_label: str, metr
 
 
 def plot_timing(summary: list[dict], path: Path, *, title: str) -> Path:
-    """Stacked bars of the median time split (integration / build / solve / rest) per solver and window size."""
+    """Stacked bars of the median time split (integration / build / solve / gates / rest) per solver and window
+    size."""
     sizes = sorted({r["n_frames"] for r in summary})
     fig = _figure(4.2 * len(sizes), 3.6)
     axes = np.atleast_1d(fig.subplots(1, len(sizes), sharey=True))
     parts = (("t_integrate_ms", "IMU integration", "#9ecae1"), ("t_build_ms", "build", "#3182bd"),
-             ("t_solve_ms", "solve + back-substitution", "#08519c"))
+             ("t_solve_ms", "solve + back-substitution", "#08519c"), ("t_gates_ms", "gates", "#6baed6"))
     for ax, nf in zip(axes, sizes):
         sel = [r for r in summary if r["n_frames"] == nf]
         labels = [r["solver"] for r in sel]
@@ -70,7 +71,7 @@ def plot_timing(summary: list[dict], path: Path, *, title: str) -> Path:
             ax.bar(labels, vals, bottom=bottom, color=col, label=lab)
             bottom += vals
         rest = np.array([r["t_total_ms_median"] for r in sel]) - bottom
-        ax.bar(labels, np.maximum(rest, 0), bottom=bottom, color="#dddddd", label="other (checks, gates)")
+        ax.bar(labels, np.maximum(rest, 0), bottom=bottom, color="#dddddd", label="other (Python: checks, result)")
         for i, r in enumerate(sel):
             ax.text(i, r["t_total_ms_median"], f"{r['t_total_ms_median']:.2f} ms", ha="center", va="bottom",
                     fontsize=8)

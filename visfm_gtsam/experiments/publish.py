@@ -128,14 +128,15 @@ def headline_markdown(runs: Path, sigma: float = 0.3, labels=None) -> str:
                     "|---|---|---|---|---|", *_range_rows(runs / l), ""]
     if "timing" in labels and (runs / "timing" / "summary.csv").is_file():
         out += ["Closed-form time per window, median over windows (ms; o2o / solver in the last columns):", "",
-                "| frames | observations | solver | total | IMU integration | build | solve | build + solve "
+                "| frames | observations | solver | total | IMU integration | build | solve | gates | build + solve "
                 "| o2o / solver (total) | o2o / solver (build + solve) |",
-                "|---|---|---|---|---|---|---|---|---|---|"]
+                "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in read_csv(runs / "timing" / "summary.csv"):
             out.append(f"| {r['n_frames']} | {float(r['n_obs_median']):.0f} | {r['solver']} | "
                        f"{_f(r['t_total_ms_median'], 3)} | {_f(r['t_integrate_ms_median'], 3)} | "
                        f"{_f(r['t_build_ms_median'], 3)} | {_f(r['t_solve_ms_median'], 3)} | "
-                       f"{_f(r['t_build_solve_ms_median'], 3)} | {_f(r['o2o_over_total_median'])} | "
+                       f"{_f(r.get('t_gates_ms_median', 'nan'), 3)} | {_f(r['t_build_solve_ms_median'], 3)} | "
+                       f"{_f(r['o2o_over_total_median'])} | "
                        f"{_f(r['o2o_over_build_solve_median'])} |")
         out.append("")
     lm = [l for l in labels if (runs / l / "summary_iterations.csv").is_file()]

@@ -8,8 +8,8 @@
    compiled kernels (``p2o-numba``), p2o's numpy reference (``p2o-numpy``) and
    o2o (sparse least squares; it integrates the IMU with the compiled kernels).
 3. Per window x variant: the median over the rounds of the solver's own
-   timing split (IMU integration, build, solve incl. back-substitution and
-   gates, total) and of the wall time of the call.
+   timing split (IMU integration, build, solve incl. back-substitution, the
+   gates' numbers and evaluation, total) and of the wall time of the call.
 4. Report: ``summary.csv`` with medians and means over windows and the ratios
    o2o / variant of the total and of build + solve; ``timing.png``.
 
@@ -121,7 +121,7 @@ TIMING_COLUMNS: tuple[tuple[str, type], ...] = (
     ("task", str), ("window_id", int), ("t0", float), ("seed", int), ("sigma_px", float), ("n_frames", int),
     ("stride", int), ("solver", str), ("gravity_constraint", bool), ("status", str), ("n_obs", int),
     ("n_points", int), ("repeats", int), ("t_call_ms", float), ("t_total_ms", float), ("t_integrate_ms", float),
-    ("t_build_ms", float), ("t_solve_ms", float), ("t_build_solve_ms", float),
+    ("t_build_ms", float), ("t_solve_ms", float), ("t_gates_ms", float), ("t_build_solve_ms", float),
     ("v_err_pct", float), ("g_err_deg", float), ("p_err_pct", float),
 )
 
@@ -155,7 +155,7 @@ def execute_timing(task: TimingTask) -> list[dict]:
             res = _call(v, sw.window, gravity)
             wall = time.perf_counter() - t
             d = res.diagnostics
-            samples[v].append((wall, d.t_total, d.t_integrate, d.t_build, d.t_solve))
+            samples[v].append((wall, d.t_total, d.t_integrate, d.t_build, d.t_solve, d.t_gates))
     rows = []
     for v in variants:
         med = 1e3 * np.median(np.array(samples[v]), axis=0)
@@ -165,13 +165,13 @@ def execute_timing(task: TimingTask) -> list[dict]:
                      "solver": v.value, "gravity_constraint": spec.gravity_constraint, "status": err["status"],
                      "n_obs": err["n_obs"], "n_points": err["n_points"], "repeats": spec.repeats,
                      "t_call_ms": float(med[0]), "t_total_ms": float(med[1]), "t_integrate_ms": float(med[2]),
-                     "t_build_ms": float(med[3]), "t_solve_ms": float(med[4]),
+                     "t_build_ms": float(med[3]), "t_solve_ms": float(med[4]), "t_gates_ms": float(med[5]),
                      "t_build_solve_ms": float(med[3] + med[4]),
                      "v_err_pct": err["v_err_pct"], "g_err_deg": err["g_err_deg"], "p_err_pct": err["p_err_pct"]})
     return rows
 
 
-_TIMES = ("t_call_ms", "t_total_ms", "t_integrate_ms", "t_build_ms", "t_solve_ms", "t_build_solve_ms")
+_TIMES = ("t_call_ms", "t_total_ms", "t_integrate_ms", "t_build_ms", "t_solve_ms", "t_gates_ms", "t_build_solve_ms")
 
 
 def summarise_timing(cfg: TimingConfig, rows: list[dict]) -> list[dict]:
