@@ -6,10 +6,10 @@ Prints, for the installed (or ``PYTHONPATH``-selected) package, warm (kernels lo
 1. ``estimate_gyro_bias`` on synthetic stereo windows of 7 keyframes (N_f = 3, ~200 points,
    sigma_u = 0.3 px, noisy 800 Hz IMU with a gyroscope bias): median wall time, p2o solves per
    estimate and time per solve;
-2. ``visfm init``'s library call (``init_at``) on the embedded real data (EuRoC V1_02 IMU with
-   tracks projected from its ground truth, 20 Hz) at t0 = 5, 7.5, ..., 32.5 s: median wall time with
-   LM refinement (the whole command minus start-up and loading) and without it (``--no-refine``:
-   the closed form and the gyroscope-bias estimate alone).
+2. ``visfm init``'s library call (``init_at``, default windows) on the embedded real data (the
+   first 30 s of EuRoC V1_01: 200 Hz IMU, 20 Hz monocular tracks) at t0 = 3, 5, ..., 23 s: median
+   wall time with LM refinement (the whole command minus start-up and loading) and without it
+   (``--no-refine``: the closed form and the gyroscope-bias estimate alone).
 
 The last line is one JSON object.  Before/after a change: run it on both versions side by side,
 e.g. ``git worktree add /tmp/before <commit>`` then ``PYTHONPATH=/tmp/before python
@@ -33,7 +33,7 @@ from visfm_gtsam.recording import load_recording
 from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory
 from visfm_gtsam.warmup import warm_up
 
-T0S = tuple(np.arange(5.0, 33.0, 2.5))
+T0S = tuple(np.arange(3.0, 24.0, 2.0))
 
 
 def main(argv=None) -> int:

@@ -27,7 +27,7 @@ _A1, _A2, _A3, _A4 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
 _B1, _B2, _B3, _B4 = -1.0 / 24.0, 1.0 / 720.0, -1.0 / 40320.0, 1.0 / 3628800.0
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, inline="always")
 def _rodrigues(px, py, pz, out):
     th2 = px * px + py * py + pz * pz
     if th2 < 1e-4:
@@ -51,11 +51,14 @@ def _rodrigues(px, py, pz, out):
     out[2, 1] = a * px + b * py * pz
 
 
-@njit(cache=True)
-def _matmul3(A, B, out):
+# The product with one matrix of a stack, indexed in place: a slice such as R[k] passed to a helper
+# costs ~100 ns per call in numba (a view with its reference count), more than the product itself.
+@njit(cache=True, inline="always")
+def _matmul3_stack_left(As, ka, B, out):
+    """out = As[ka] @ B."""
     for i in range(3):
         for j in range(3):
-            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+            out[i, j] = As[ka, i, 0] * B[0, j] + As[ka, i, 1] * B[1, j] + As[ka, i, 2] * B[2, j]
 
 
 @njit(cache=True)
@@ -118,7 +121,9 @@ def integrate(tg, w, f):
         h = tg[k + 1] - tg[k]
         _rodrigues(0.5 * (w[k, 0] + w[k + 1, 0]) * h, 0.5 * (w[k, 1] + w[k + 1, 1]) * h,
                    0.5 * (w[k, 2] + w[k + 1, 2]) * h, E)
-        _matmul3(R[k], E, R[k + 1])
+        for i in range(3):
+            for j in range(3):
+                R[k + 1, i, j] = R[k, i, 0] * E[0, j] + R[k, i, 1] * E[1, j] + R[k, i, 2] * E[2, j]
         h2 = h * h / 6.0
         for i in range(3):
             y[k + 1, i] = R[k + 1, i, 0] * f[k + 1, 0] + R[k + 1, i, 1] * f[k + 1, 1] + R[k + 1, i, 2] * f[k + 1, 2]
@@ -130,16 +135,57 @@ def integrate(tg, w, f):
     return R, y, Vy, Sy, VR, SR
 
 
-@njit(cache=True)
-def _partial_step(t, tg, w, f, R, Rt, E, fo):
-    """Node k with tg[k] <= t < tg[k+1] and the partial step to t: fills R(t) into Rt and the
-    interpolated specific force into fo (3,); returns (k, d = t - tg[k]).  Needs >= 2 nodes."""
-    n = tg.shape[0]
-    k = np.searchsorted(tg, t, side="right") - 1
+@njit(cache=True, inline="always")
+def _locate(tg, t, k):
+    """The interval of t: the largest k in [0, n-2] with tg[k] <= t (0 if t < tg[0]), i.e.
+    ``clip(searchsorted(tg, t, "right") - 1, 0, n - 2)``, searched from the hint k by galloping then
+    bisection: O(1) for the next observation of a time-sorted window, O(log n) at worst."""
+    last = tg.shape[0] - 2
+    if k > last:
+        k = last
     if k < 0:
         k = 0
-    if k > n - 2:
-        k = n - 2
+    if tg[k] <= t:
+        if k == last or t < tg[k + 1]:
+            return k
+        lo = k + 1                      # tg[lo] <= t
+        step = 1
+        hi = lo + step
+        while hi <= last and tg[hi] <= t:
+            lo = hi
+            step *= 2
+            hi = lo + step
+        if hi > last:
+            if tg[last] <= t:
+                return last
+            hi = last
+    else:
+        hi = k                          # tg[hi] > t
+        step = 1
+        lo = hi - step
+        while lo > 0 and tg[lo] > t:
+            hi = lo
+            step *= 2
+            lo = hi - step
+        if lo <= 0:
+            if tg[0] > t:
+                return 0
+            lo = 0
+    while hi - lo > 1:                  # tg[lo] <= t < tg[hi]
+        mid = (lo + hi) >> 1
+        if tg[mid] <= t:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, inline="always")
+def _partial_step(t, tg, w, f, R, Rt, E, fo, k_hint):
+    """Node k with tg[k] <= t < tg[k+1] (searched from k_hint) and the partial step to t: fills R(t)
+    into Rt and the interpolated specific force into fo (3,); returns (k, d = t - tg[k]).  Needs >= 2
+    nodes."""
+    k = _locate(tg, t, k_hint)
     d = t - tg[k]
     if d < 0.0:
         d = 0.0
@@ -148,41 +194,40 @@ def _partial_step(t, tg, w, f, R, Rt, E, fo):
     wy = w[k, 1] + a * (w[k + 1, 1] - w[k, 1])
     wz = w[k, 2] + a * (w[k + 1, 2] - w[k, 2])
     _rodrigues(0.5 * (w[k, 0] + wx) * d, 0.5 * (w[k, 1] + wy) * d, 0.5 * (w[k, 2] + wz) * d, E)
-    _matmul3(R[k], E, Rt)
+    _matmul3_stack_left(R, k, E, Rt)
     for i in range(3):
         fo[i] = f[k, i] + a * (f[k + 1, i] - f[k, i])
     return k, d
 
 
 @njit(cache=True)
-def _eval_one(t, tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E, fo):
-    if tg.shape[0] == 1:
-        for i in range(3):
-            St[i] = 0.0
-            for j in range(3):
-                Rt[i, j] = 1.0 if i == j else 0.0
-                Bt[i, j] = 0.0
-        return
-    k, d = _partial_step(t, tg, w, f, R, Rt, E, fo)
-    d2 = d * d / 6.0
-    for i in range(3):
-        yt = Rt[i, 0] * fo[0] + Rt[i, 1] * fo[1] + Rt[i, 2] * fo[2]
-        St[i] = Sy[k, i] + d * Vy[k, i] + d2 * (2.0 * y[k, i] + yt)
-        for j in range(3):
-            Bt[i, j] = SR[k, i, j] + d * VR[k, i, j] + d2 * (2.0 * R[k, i, j] + Rt[i, j])
-
-
-@njit(cache=True)
 def eval_terms(ts, tg, w, f, R, y, Vy, Sy, VR, SR):
-    """R_I (n,3,3), S (n,3), B (n,3,3) at times ts."""
+    """R_I (n,3,3), S (n,3), B (n,3,3) at times ts (sorted times are found in O(1) each)."""
     m = ts.shape[0]
     Ro = np.empty((m, 3, 3))
     So = np.empty((m, 3))
     Bo = np.empty((m, 3, 3))
+    if tg.shape[0] == 1:
+        for n in range(m):
+            for i in range(3):
+                So[n, i] = 0.0
+                for j in range(3):
+                    Ro[n, i, j] = 1.0 if i == j else 0.0
+                    Bo[n, i, j] = 0.0
+        return Ro, So, Bo
     E = np.empty((3, 3))
     fo = np.empty(3)
-    for i in range(m):
-        _eval_one(ts[i], tg, w, f, R, y, Vy, Sy, VR, SR, Ro[i], So[i], Bo[i], E, fo)
+    Rt = np.empty((3, 3))
+    k = 0
+    for n in range(m):
+        k, d = _partial_step(ts[n], tg, w, f, R, Rt, E, fo, k)
+        d2 = d * d / 6.0
+        for i in range(3):
+            yt = Rt[i, 0] * fo[0] + Rt[i, 1] * fo[1] + Rt[i, 2] * fo[2]
+            So[n, i] = Sy[k, i] + d * Vy[k, i] + d2 * (2.0 * y[k, i] + yt)
+            for j in range(3):
+                Ro[n, i, j] = Rt[i, j]
+                Bo[n, i, j] = SR[k, i, j] + d * VR[k, i, j] + d2 * (2.0 * R[k, i, j] + Rt[i, j])
     return Ro, So, Bo
 
 
@@ -198,8 +243,9 @@ def eval_velocity(ts, tg, w, f, R, y, Vy, Sy, VR, SR):
     if n == 1:
         return Vo, VRo
     fo = np.empty(3)
+    k = 0
     for i in range(m):
-        k, d = _partial_step(ts[i], tg, w, f, R, Rt, E, fo)
+        k, d = _partial_step(ts[i], tg, w, f, R, Rt, E, fo, k)
         for r in range(3):
             yt = Rt[r, 0] * fo[0] + Rt[r, 1] * fo[1] + Rt[r, 2] * fo[2]
             Vo[i, r] = Vy[k, r] + 0.5 * d * (y[k, r] + yt)

@@ -9,17 +9,18 @@ steps; each step is also a kernel of its own (the benchmark times them one by
 one):
 
 1. :func:`visfm_gtsam._kernels.build_grid` / ``integrate``: second-order IMU
-   integration (the nodes' R, S, B terms).
+   integration (the nodes' R, S, B terms; ``eval_terms`` evaluates them at any
+   time).
 2. :func:`point_index`: point ids -> dense sorted indices.
 3. :func:`p2o_accumulate`: the reduced normal equations (A, b) of eq. (7) and
    the point maps (K, k) of eq. (8).  ``V = [dt I, h I, -Bt]`` (h = dt^2/2,
-   Bt = B - h I) is the same for every observation of one time, so
-   ``sum V^T V``, ``sum V^T c`` and the depth term ``sum w w^T`` (w = V^T q)
-   are accumulated per run of equal times from ``sum q q^T`` and
-   ``sum q (q.c)``; per point the kernel keeps one packed row of sums
-   (count, dt, h, q q^T, dt q q^T, h q q^T, c, q (q.c), q and, with bias,
-   Bt and q q^T Bt), then ``H = (sum P)^-1``, ``K = H F``, ``k = H e`` and
-   the Schur update of (A, b).
+   Bt = B - h I) is the same for every observation of one time, so the
+   kinematics are evaluated once per run of equal times, and ``sum V^T V``,
+   ``sum V^T c`` and the depth term ``sum w w^T`` (w = V^T q) are formed per
+   run from ``sum q q^T`` and ``sum q (q.c)``; per point the kernel keeps one
+   packed row of sums (count, dt, h, q q^T, dt q q^T, h q q^T, c, q (q.c), q
+   and, with bias, Bt and q q^T Bt), then ``H = (sum P)^-1``, ``K = H F``,
+   ``k = H e`` and the Schur update of (A, b).
 4. :func:`reduced_solve`: the exact solve with or without ``|g0| = gamma``
    (Jacobi-scaled eigen-decomposition, covariance form, the 3x3 secular
    equation by safeguarded Newton: :mod:`visfm_gtsam.closed_form.gravity`).
@@ -40,9 +41,9 @@ import time
 import numpy as np
 from numba import njit, objmode
 
-from ._kernels import _eval_one, _matmul3, build_grid, eval_velocity, integrate, rotation_stats
+from ._kernels import build_grid, eval_terms, eval_velocity, integrate, rotation_stats
 
-__all__ = ["point_index", "p2o_accumulate", "p2o_backsubstitute", "reduced_solve",
+__all__ = ["point_index", "time_runs", "p2o_accumulate", "p2o_backsubstitute", "reduced_solve",
            "acc_excitation", "p2o_solve", "clock"]
 
 # packed per-point row of p2o_accumulate: offsets
@@ -117,7 +118,7 @@ def point_index(pid):
     return pidx, ids, counts
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _inv_sym3(H, out):
     """Inverse of a symmetric 3x3 by the adjugate; pseudo-inverse when the relative determinant is < 1e-14
     (a point whose rays are all parallel), as ``closed_form.common.inv_sym3``."""
@@ -150,49 +151,34 @@ def _inv_sym3(H, out):
 
 
 @njit(cache=True)
-def _flush_time_run(A, bvec, cnt_run, csum, qq, qqc, dt, h, Bt, biased):
-    """Add one run of equal times: ``sum V^T V - w w^T`` and ``sum V^T c - w (q.c)`` with V constant.
-
-    qq (6,) = sum q q^T (packed symmetric), qqc (3,) = sum q (q.c), csum (3,) = sum c over the run.
-    """
-    if cnt_run == 0.0:
-        return
-    S = np.empty((3, 3))
-    for p in range(6):
-        S[_SYM_I[p], _SYM_J[p]] = qq[p]
-        S[_SYM_J[p], _SYM_I[p]] = qq[p]
-    # V^T V = [dt^2 I, dt h I; ., h^2 I] and the depth term w w^T = [dt^2 S, dt h S; ., h^2 S]
-    for i in range(3):
-        A[i, i] += cnt_run * dt * dt
-        A[i, 3 + i] += cnt_run * dt * h
-        A[3 + i, 3 + i] += cnt_run * h * h
-        bvec[i] += dt * (csum[i] - qqc[i])
-        bvec[3 + i] += h * (csum[i] - qqc[i])
-        for j in range(i, 3):
-            A[i, j] -= dt * dt * S[i, j]
-            A[3 + i, 3 + j] -= h * h * S[i, j]
-        for j in range(3):
-            A[i, 3 + j] -= dt * h * S[i, j]
-    if biased:
-        # V = [dt I, h I, -Bt]: V^T V blocks -dt Bt, -h Bt, Bt^T Bt; V^T c = -Bt^T c.
-        # depth term with w_b = -Bt^T q: -(dt S)(-Bt) = dt S Bt, h S Bt, Bt^T S Bt; b: Bt^T sum q (q.c)
-        SB = np.empty((3, 3))
-        _matmul3(S, Bt, SB)
-        for i in range(3):
-            for j in range(3):
-                A[i, 6 + j] += -cnt_run * dt * Bt[i, j] + dt * SB[i, j]
-                A[3 + i, 6 + j] += -cnt_run * h * Bt[i, j] + h * SB[i, j]
-            for j in range(i, 3):
-                sBB = Bt[0, i] * Bt[0, j] + Bt[1, i] * Bt[1, j] + Bt[2, i] * Bt[2, j]
-                sBSB = Bt[0, i] * SB[0, j] + Bt[1, i] * SB[1, j] + Bt[2, i] * SB[2, j]
-                A[6 + i, 6 + j] += cnt_run * sBB - sBSB
-            bvec[6 + i] -= (Bt[0, i] * (csum[0] - qqc[0]) + Bt[1, i] * (csum[1] - qqc[1])
-                            + Bt[2, i] * (csum[2] - qqc[2]))
+def time_runs(t):
+    """Runs of equal consecutive times: (run index per observation (N,), the runs' times (nr,))."""
+    N = t.shape[0]
+    run = np.empty(N, dtype=np.int64)
+    nr = 0
+    last = np.nan
+    for n in range(N):
+        if t[n] != last:
+            nr += 1
+            last = t[n]
+        run[n] = nr - 1
+    tr = np.empty(nr)
+    for n in range(N):
+        tr[run[n]] = t[n]
+    return run, tr
 
 
 @njit(cache=True)
 def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, Sy, VR, SR):
-    """One pass over the observations (step 3 of the module doc).
+    """The reduced system in four passes (step 3 of the module doc).
+
+    (a) runs of equal consecutive times and R_I, S, B at each (one per frame and camera group with a
+    global shutter, one per observation with a rolling shutter); (b) per observation: the bearing q in
+    RCS, c, and the run's and the point's sums; (c) per run: ``sum V^T V``, ``sum V^T c`` and the depth
+    term ``sum w w^T`` from the run's ``sum q q^T`` and ``sum q (q.c)``; (d) per point: H, K, k and
+    the Schur update.  (The passes are plain loops without helper calls: numba keeps reference counts
+    for every array passed to a helper, ~10 ns each, which inside the per-observation loop cost more
+    than the arithmetic.)
 
     Returns A (nz, nz), b (nz,), K (M, 3, nz), k (M, 3), q (N, 3) unit bearings in RCS,
     c (N, 3), Bt (N, 3, 3) = B - dt^2/2 I per observation (biased only; (0, 3, 3) otherwise)
@@ -200,6 +186,16 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
     """
     N = t.shape[0]
     biased = nz == 9
+    # (a) runs and their kinematics
+    run, tr = time_runs(t)
+    nr = tr.shape[0]
+    Rr, Sr, Br = eval_terms(tr, tg, w, f, R, y, Vy, Sy, VR, SR)
+    for r in range(nr):
+        dt = tr[r] - t0
+        h = 0.5 * dt * dt
+        for i in range(3):
+            Br[r, i, i] -= h            # Bt = B - dt^2/2 I: the bias column in (v0, g0 - b_a, b_a)
+    # (b) per observation
     A = np.zeros((nz, nz))
     bvec = np.zeros(nz)
     q = np.empty((N, 3))
@@ -207,43 +203,27 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
     Bobs = np.zeros((N if biased else 0, 3, 3))
     L = _ROW_BIASED if biased else _ROW
     P = np.zeros((M, L))
-    Rt = np.empty((3, 3))
-    St = np.empty(3)
-    Bt = np.zeros((3, 3))
-    E = np.empty((3, 3))
+    RS = np.zeros((nr, 13))            # per run: count, sum c (3), sum q q^T (6, packed), sum q (q.c) (3)
     RC = np.empty((3, 3))
-    fo = np.empty(3)
     cvec = np.empty(3)
-    csum = np.zeros(3)
-    qq_run = np.zeros(6)
-    qqc_run = np.zeros(3)
     qBt = np.empty(3)
-    last_t = np.nan
+    last_r = -1
     last_cam = -1
     dt = 0.0
     h = 0.0
-    cnt_run = 0.0
     for n in range(N):
-        if t[n] != last_t:
-            _flush_time_run(A, bvec, cnt_run, csum, qq_run, qqc_run, dt, h, Bt, biased)
-            cnt_run = 0.0
+        r = run[n]
+        ci = cam[n]
+        if r != last_r or ci != last_cam:
+            # camera-to-RCS rotation and c = -R_I p_imu_cam - S of this (time, camera) pair
             for i in range(3):
-                csum[i] = 0.0
-                qqc_run[i] = 0.0
-            for p in range(6):
-                qq_run[p] = 0.0
-            _eval_one(t[n], tg, w, f, R, y, Vy, Sy, VR, SR, Rt, St, Bt, E, fo)
-            last_t = t[n]
-            last_cam = -1
-            dt = t[n] - t0
+                r0, r1, r2 = Rr[r, i, 0], Rr[r, i, 1], Rr[r, i, 2]
+                for j in range(3):
+                    RC[i, j] = r0 * R_ic[ci, 0, j] + r1 * R_ic[ci, 1, j] + r2 * R_ic[ci, 2, j]
+                cvec[i] = -(r0 * p_ic[ci, 0] + r1 * p_ic[ci, 1] + r2 * p_ic[ci, 2]) - Sr[r, i]
+            dt = tr[r] - t0
             h = 0.5 * dt * dt
-            for i in range(3):
-                Bt[i, i] -= h
-        if cam[n] != last_cam:
-            ci = cam[n]
-            _matmul3(Rt, R_ic[ci], RC)
-            for i in range(3):
-                cvec[i] = -(Rt[i, 0] * p_ic[ci, 0] + Rt[i, 1] * p_ic[ci, 1] + Rt[i, 2] * p_ic[ci, 2]) - St[i]
+            last_r = r
             last_cam = ci
         ux, uy = xy[n, 0], xy[n, 1]
         inv = 1.0 / np.sqrt(ux * ux + uy * uy + 1.0)
@@ -261,19 +241,20 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
         qc = q0 * cvec[0] + q1 * cvec[1] + q2 * cvec[2]
         s00, s01, s02 = q0 * q0, q0 * q1, q0 * q2
         s11, s12, s22 = q1 * q1, q1 * q2, q2 * q2
-        cnt_run += 1.0
-        csum[0] += cvec[0]
-        csum[1] += cvec[1]
-        csum[2] += cvec[2]
-        qq_run[0] += s00
-        qq_run[1] += s01
-        qq_run[2] += s02
-        qq_run[3] += s11
-        qq_run[4] += s12
-        qq_run[5] += s22
-        qqc_run[0] += q0 * qc
-        qqc_run[1] += q1 * qc
-        qqc_run[2] += q2 * qc
+        qqc0, qqc1, qqc2 = q0 * qc, q1 * qc, q2 * qc
+        RS[r, 0] += 1.0
+        RS[r, 1] += cvec[0]
+        RS[r, 2] += cvec[1]
+        RS[r, 3] += cvec[2]
+        RS[r, 4] += s00
+        RS[r, 5] += s01
+        RS[r, 6] += s02
+        RS[r, 7] += s11
+        RS[r, 8] += s12
+        RS[r, 9] += s22
+        RS[r, 10] += qqc0
+        RS[r, 11] += qqc1
+        RS[r, 12] += qqc2
         j = pidx[n]
         P[j, _CNT] += 1.0
         P[j, _SDT] += dt
@@ -299,23 +280,65 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
         P[j, _SC + 0] += cvec[0]
         P[j, _SC + 1] += cvec[1]
         P[j, _SC + 2] += cvec[2]
-        P[j, _SQC + 0] += q0 * qc
-        P[j, _SQC + 1] += q1 * qc
-        P[j, _SQC + 2] += q2 * qc
+        P[j, _SQC + 0] += qqc0
+        P[j, _SQC + 1] += qqc1
+        P[j, _SQC + 2] += qqc2
         P[j, _QS + 0] += q0
         P[j, _QS + 1] += q1
         P[j, _QS + 2] += q2
         if biased:
             for k2 in range(3):
-                qBt[k2] = Bt[0, k2] * q0 + Bt[1, k2] * q1 + Bt[2, k2] * q2   # (Bt^T q)_k2
+                qBt[k2] = Br[r, 0, k2] * q0 + Br[r, 1, k2] * q1 + Br[r, 2, k2] * q2   # (Bt^T q)_k2
             for i in range(3):
                 qi = q0 if i == 0 else (q1 if i == 1 else q2)
                 for k2 in range(3):
-                    Bobs[n, i, k2] = Bt[i, k2]
-                    P[j, _SB + 3 * i + k2] += Bt[i, k2]
+                    Bobs[n, i, k2] = Br[r, i, k2]
+                    P[j, _SB + 3 * i + k2] += Br[r, i, k2]
                     P[j, _SQB + 3 * i + k2] += qi * qBt[k2]
-    _flush_time_run(A, bvec, cnt_run, csum, qq_run, qqc_run, dt, h, Bt, biased)
-    # per point: H = (sum P)^-1, F = sum P V = [sum dt I - dt qq^T, sum h I - h qq^T, -sum Bt + qq^T Bt],
+    # (c) per run: V = [dt I, h I, -Bt] is the run's; with S = sum q q^T, qqc = sum q (q.c), csum = sum c:
+    # V^T V = [dt^2 I, dt h I, -dt Bt; ., h^2 I, -h Bt; ., ., Bt^T Bt] (times the count), minus the depth term
+    # w w^T = [dt^2 S, dt h S, dt S Bt; ., h^2 S, h S Bt; ., ., Bt^T S Bt] (w = V^T q, w_b = -Bt^T q);
+    # b: V^T (csum - qqc) = [dt, h, -Bt^T] (csum - qqc).  Upper triangle; mirrored at the end.
+    S = np.empty((3, 3))
+    SB = np.empty((3, 3))
+    e3 = np.empty(3)
+    for r in range(nr):
+        cnt = RS[r, 0]
+        dt = tr[r] - t0
+        h = 0.5 * dt * dt
+        S[0, 0] = RS[r, 4]
+        S[0, 1] = S[1, 0] = RS[r, 5]
+        S[0, 2] = S[2, 0] = RS[r, 6]
+        S[1, 1] = RS[r, 7]
+        S[1, 2] = S[2, 1] = RS[r, 8]
+        S[2, 2] = RS[r, 9]
+        for i in range(3):
+            e3[i] = RS[r, 1 + i] - RS[r, 10 + i]
+        for i in range(3):
+            A[i, i] += cnt * dt * dt
+            A[i, 3 + i] += cnt * dt * h
+            A[3 + i, 3 + i] += cnt * h * h
+            bvec[i] += dt * e3[i]
+            bvec[3 + i] += h * e3[i]
+            for j in range(i, 3):
+                A[i, j] -= dt * dt * S[i, j]
+                A[3 + i, 3 + j] -= h * h * S[i, j]
+            for j in range(3):
+                A[i, 3 + j] -= dt * h * S[i, j]
+        if biased:
+            for i in range(3):
+                for j in range(3):
+                    SB[i, j] = S[i, 0] * Br[r, 0, j] + S[i, 1] * Br[r, 1, j] + S[i, 2] * Br[r, 2, j]
+            for i in range(3):
+                for j in range(3):
+                    A[i, 6 + j] += -cnt * dt * Br[r, i, j] + dt * SB[i, j]
+                    A[3 + i, 6 + j] += -cnt * h * Br[r, i, j] + h * SB[i, j]
+                for j in range(i, 3):
+                    sBB = Br[r, 0, i] * Br[r, 0, j] + Br[r, 1, i] * Br[r, 1, j] + Br[r, 2, i] * Br[r, 2, j]
+                    sBSB = Br[r, 0, i] * SB[0, j] + Br[r, 1, i] * SB[1, j] + Br[r, 2, i] * SB[2, j]
+                    A[6 + i, 6 + j] += cnt * sBB - sBSB
+                bvec[6 + i] -= Br[r, 0, i] * e3[0] + Br[r, 1, i] * e3[1] + Br[r, 2, i] * e3[2]
+    # (d) per point: H = (sum P)^-1, F = sum P V = [sum dt I - dt qq^T, sum h I - h qq^T, -sum Bt + qq^T Bt],
     # e = sum P c = sum c - q (q.c); Schur update A -= F^T H F, b -= F^T H e (upper triangle)
     K = np.empty((M, 3, nz))
     k = np.empty((M, 3))
@@ -627,13 +650,10 @@ def p2o_solve(imu_t, gyro, acc, bg, t0, t_end, t, cam, pid, xy, R_ic, p_ic, fram
                                                     tg, w, f, R, y, Vy, Sy, VR, SR)
     times[2] = clock()
     # gravity hint: -S(t_end) (S ~ -dt^2/2 g0 for short windows)
-    Rh = np.empty((3, 3))
-    Sh = np.empty(3)
-    Bh = np.empty((3, 3))
-    Eh = np.empty((3, 3))
-    fh = np.empty(3)
-    _eval_one(t_end, tg, w, f, R, y, Vy, Sy, VR, SR, Rh, Sh, Bh, Eh, fh)
-    z, z_free, zi, cond, mu, solved = reduced_solve(A, b, gamma, -Sh, biased)
+    te = np.empty(1)
+    te[0] = t_end
+    _, Sh, _ = eval_terms(te, tg, w, f, R, y, Vy, Sy, VR, SR)
+    z, z_free, zi, cond, mu, solved = reduced_solve(A, b, gamma, -Sh[0], biased)
     points, depths, res, parallax = p2o_backsubstitute(t, pidx, q, cc, Bobs, K, k, zi, t0, qsum)
     times[3] = clock()
     N = t.shape[0]

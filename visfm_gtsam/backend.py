@@ -2,8 +2,9 @@
 
 ``"numpy"`` is the reference implementation (vectorised numpy, readable, the
 one the equations in the docstrings map onto).  ``"numba"`` runs the same
-arithmetic in compiled loops (one pass over the observations, no temporaries);
-both agree to ~1e-9 (1e-7 on the ill-conditioned biased model; tested).
+arithmetic in compiled loops: p2o is one kernel call
+(:func:`visfm_gtsam._p2o_kernels.p2o_solve`); both agree to ~1e-9 (1e-7 on the
+ill-conditioned biased model; tested).
 
 Resolution order: the ``backend=`` argument, then the ``VISFM_BACKEND``
 environment variable, then automatic.  The automatic choice is made once per
