@@ -3,7 +3,7 @@
 ``"numpy"`` is the reference implementation (vectorised numpy, readable, the
 one the equations in the docstrings map onto).  ``"numba"`` runs the same
 arithmetic in compiled loops: p2o is one kernel call
-(:func:`visfm_gtsam._p2o_kernels.p2o_solve`); both agree to ~1e-9 (1e-7 on the
+(:func:`visfm_gtsam._kernels.p2o_solve`); both agree to ~1e-9 (1e-7 on the
 ill-conditioned biased model; tested).
 
 Resolution order: the ``backend=`` argument, then the ``VISFM_BACKEND``
@@ -38,9 +38,8 @@ from .errors import InputError
 __all__ = ["resolve", "numba_available", "kernels_cached", "mark_warm", "BACKENDS"]
 
 BACKENDS = ("numpy", "numba")
-#: (module, kernel) pairs whose cache entries make the compiled path ready (the entry points the library calls)
-_KERNELS = (("_kernels", "build_grid"), ("_kernels", "integrate"), ("_kernels", "eval_terms"),
-            ("_kernels", "eval_velocity"), ("_kernels", "rotation_stats"), ("_p2o_kernels", "p2o_solve"))
+#: the kernels whose cache entries make the compiled path ready (the entry points the library calls)
+_KERNELS = ("build_grid", "integrate", "eval_terms", "eval_velocity", "rotation_stats", "p2o_solve")
 _numba_ok: bool | None = None
 _auto: str | None = None          # decided automatic backend
 _warm_proc = None                 # background compilation process
@@ -62,10 +61,9 @@ def kernels_cached() -> bool | None:
     if not numba_available():
         return False
     try:
-        import importlib
+        from . import _kernels
 
-        return all(bool(getattr(importlib.import_module(f"{__package__}.{mod}"), name)._cache._cache_file._load_index())
-                   for mod, name in _KERNELS)
+        return all(bool(getattr(_kernels, name)._cache._cache_file._load_index()) for name in _KERNELS)
     except Exception:  # pragma: no cover - numba internals differ between versions
         return None
 

@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from visfm_gtsam import NO_GATES, InputError, Observations, Status, solve_p2o
 from visfm_gtsam.backend import numba_available, resolve
@@ -170,3 +172,28 @@ def test_warm_cache_decides_numba_and_warm_up_before_any_call_too(monkeypatch):
     be.mark_warm()
     monkeypatch.setattr(be, "kernels_cached", lambda: False)
     assert resolve(None) == "numba"
+
+
+@settings(max_examples=300, deadline=None)
+@given(gaps=st.lists(st.floats(1e-4, 1.0), min_size=1, max_size=40),
+       u=st.floats(-0.5, 1.5), hint=st.integers(-3, 45))
+def test_interval_search_from_any_hint_is_searchsorted(gaps, u, hint):
+    """The galloping interval search of the compiled kinematics: the interval numpy's searchsorted gives,
+    for any start hint and for times outside the grid (clipped to the first / last interval)."""
+    from visfm_gtsam import _kernels
+
+    tg = np.concatenate(([0.0], np.cumsum(gaps)))
+    t = u * tg[-1]
+    ref = int(np.clip(np.searchsorted(tg, t, side="right") - 1, 0, tg.shape[0] - 2))
+    assert _kernels._locate(tg, t, hint) == ref
+    for node in tg[:-1]:                                   # exactly on a node
+        assert _kernels._locate(tg, node, hint) == int(np.clip(np.searchsorted(tg, node, side="right") - 1,
+                                                               0, tg.shape[0] - 2))
+
+
+def test_time_runs_group_consecutive_equal_times():
+    from visfm_gtsam import _kernels
+
+    t = np.array([0.1, 0.1, 0.2, 0.2, 0.2, 0.1, 0.3])
+    run, tr = _kernels.time_runs(t)
+    assert run.tolist() == [0, 0, 1, 1, 1, 2, 3] and tr.tolist() == [0.1, 0.2, 0.1, 0.3]

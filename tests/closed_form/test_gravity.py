@@ -7,7 +7,7 @@ Fibonacci grid followed by a local polish in spherical angles.  Cases: random qu
 complement in g is strongly anisotropic (where "scale the free solution to gamma" is visibly wrong),
 the hard case of the trust-region subproblem (the free solution orthogonal to the smallest eigenvector,
 inside the sphere), and the reduced systems of real windows.  Every case runs on both implementations: the
-numpy reference (:func:`solve_reduced`) and its compiled port (``_p2o_kernels.reduced_solve``).
+numpy reference (:func:`solve_reduced`) and its compiled port (``_kernels.reduced_solve``).
 """
 
 import numpy as np
@@ -26,9 +26,9 @@ GAMMA = 9.81
 
 
 def _compiled_solve_reduced(A, b, gamma, hint=None, biased=False):
-    from visfm_gtsam import _p2o_kernels
+    from visfm_gtsam import _kernels
 
-    z, z_free, zi, cond, mu, ok = _p2o_kernels.reduced_solve(
+    z, z_free, zi, cond, mu, ok = _kernels.reduced_solve(
         np.ascontiguousarray(A, dtype=float), np.ascontiguousarray(b, dtype=float),
         np.nan if gamma is None else float(gamma), np.zeros(3) if hint is None else np.asarray(hint, dtype=float),
         biased)
@@ -36,9 +36,9 @@ def _compiled_solve_reduced(A, b, gamma, hint=None, biased=False):
 
 
 def _compiled_sphere_min(M, m, gamma, hint=None):
-    from visfm_gtsam import _p2o_kernels
+    from visfm_gtsam import _kernels
 
-    return _p2o_kernels._sphere_min(np.asarray(M, dtype=float), np.asarray(m, dtype=float), float(gamma),
+    return _kernels._sphere_min(np.asarray(M, dtype=float), np.asarray(m, dtype=float), float(gamma),
                                     np.zeros(3) if hint is None else np.asarray(hint, dtype=float))
 
 

@@ -199,13 +199,13 @@ _NO_GYRO_BIAS.setflags(write=False)
 
 
 def _solve_compiled(window: Window, nz: int, gamma: float | None, bg, gates, t_start: float):
-    """The compiled path: one call of :func:`visfm_gtsam._p2o_kernels.p2o_solve` (integration, build,
+    """The compiled path: one call of :func:`visfm_gtsam._kernels.p2o_solve` (integration, build,
     exact solve, back-substitution and the gates' numbers), then the gates and the result."""
-    from .. import _p2o_kernels
+    from .. import _kernels
 
     imu, obs, rig = window.imu, window.obs, window.rig
     (z, z_free, cond, _, point_ids, points, depths, r, residual_rms, cheirality, finite, parallax, rot_max,
-     rot_axes, excitation, tk) = _p2o_kernels.p2o_solve(
+     rot_axes, excitation, tk) = _kernels.p2o_solve(
         imu.t, imu.gyro, imu.acc, _NO_GYRO_BIAS if bg is None else bg, window.t0, window.t_end, obs.t, obs.cam,
         obs.point_id, obs.xy, rig.R_imu_cam, rig.p_imu_cam, window.frame_times, nz,
         math.nan if gamma is None else gamma)
