@@ -14,9 +14,9 @@ what a process computes does not depend on how fast a compiler ran):
 * numba's on-disk cache already holds the compiled kernels (any run after the
   first): ``"numba"``;
 * the cache is cold (the first run after an install): ``"numpy"`` for the whole
-  process, while a background process compiles the kernels (a few seconds, on
-  the other core) into the cache, so that the next process starts on
-  ``"numba"``;
+  process, while a background process compiles the kernels (~20 s on a 2-core
+  machine, on the other core) into the cache, so that the next process starts
+  on ``"numba"``;
 * numba not importable: ``"numpy"``.
 
 :func:`visfm_gtsam.warmup.warm_up` compiles (or loads) the kernels in this process, now

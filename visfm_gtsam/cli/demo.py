@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..backend import resolve
 from ..closed_form import NO_GATES, solve_o2o, solve_p2o
 from ..errors import InputError
 from ..metrics import ate_rmse, gravity_error_deg, point_errors, velocity_error
@@ -113,7 +114,7 @@ def run_demo(out="visfm_demo", plots: bool = True, progress: bool = True) -> int
     code = run_vio_command(None, out=out / "traj.txt", plots=plots, progress=progress)
     print()
     print("== closed-form check: p2o vs o2o on 20 synthetic stereo windows "
-          "(5 frames, N_f = 3, sigma_u = 0.3 px, 800 Hz IMU; means) ==")
+          "(5 frames, N_f = 3, sigma_u = 0.3 px, 800 Hz IMU) ==")
     rows = synthetic_table(0)
     print(f"{'solver':8s} {'velocity %':>11s} {'gravity deg':>12s} {'points %':>9s} {'ms/solve':>9s}")
     for name in ("p2o", "o2o"):
@@ -121,4 +122,9 @@ def run_demo(out="visfm_demo", plots: bool = True, progress: bool = True) -> int
         print(f"{name:8s} {100 * np.mean([r['v_err'] for r in sel]):11.3f} "
               f"{np.mean([r['g_err'] for r in sel]):12.4f} {100 * np.mean([r['p_err'] for r in sel]):9.3f} "
               f"{np.median([r['ms'] for r in sel]):9.3f}")
+    backend = resolve(None)
+    print("(errors: means; ms/solve: median of the whole call; p2o backend: "
+          + ("numba, compiled)" if backend == "numba" else
+             "numpy reference -- the compiled kernels are built in the background on a first run, the next "
+             "run uses them)"))
     return code
