@@ -180,3 +180,16 @@ def test_pixels_helper_undistorts_and_times_rolling_shutter_rows():
     nok = Rig((Camera(np.eye(4)),))
     with pytest.raises(InputError, match="K"):
         observations_from_pixels(nok, [1.0], [0], [0], [[10.0, 10.0]])
+
+
+def test_rig_extrinsics_are_cached_read_only_and_baseline_is_the_camera_spread():
+    T0, T1 = np.eye(4), np.eye(4)
+    T1[:3, 3] = (0.11, 0.0, 0.0)
+    rig = Rig((Camera(T0), Camera(T1)))
+    assert rig.R_imu_cam is rig.R_imu_cam and rig.R_imu_cam.shape == (2, 3, 3)
+    with pytest.raises(ValueError):
+        rig.R_imu_cam[0, 0, 0] = 2.0      # shared by every solve of the rig: not writable
+    with pytest.raises(ValueError):
+        rig.p_imu_cam[1, 0] = 0.0
+    assert rig.baseline == pytest.approx(0.11)
+    assert Rig((Camera(T1),)).baseline == 0.0

@@ -32,7 +32,8 @@ one):
    frame-to-frame acceleration variation, cheirality, residual RMS.
 
 Times between the steps are read with ``time.perf_counter`` through numba's
-object mode (about 0.4 us per reading).  Kernels are compiled lazily with
+object mode (a fraction of a microsecond per reading; `tests/closed_form/test_backends.py`
+checks that the split adds up to less than the whole call).  Kernels are compiled lazily with
 ``cache=True`` (numba's on-disk cache).  They live in this one file on purpose:
 numba's cache of a kernel is invalidated by changes to its own file only, so a
 kernel calling into another file would keep running stale compiled code after
@@ -82,7 +83,7 @@ def _rodrigues(px, py, pz, out):
 
 
 # The product with one matrix of a stack, indexed in place: a slice such as R[k] passed to a helper
-# costs ~100 ns per call in numba (a view with its reference count), more than the product itself.
+# costs a view and its reference count per call in numba, more than the product itself.
 @njit(cache=True, inline="always")
 def _matmul3_stack_left(As, ka, B, out):
     """out = As[ka] @ B."""
@@ -449,7 +450,7 @@ def p2o_accumulate(t, cam, pidx, M, xy, R_ic, p_ic, t0, nz, tg, w, f, R, y, Vy, 
     RCS, c, and the run's and the point's sums; (c) per run: ``sum V^T V``, ``sum V^T c`` and the depth
     term ``sum w w^T`` from the run's ``sum q q^T`` and ``sum q (q.c)``; (d) per point: H, K, k and
     the Schur update.  (The passes are plain loops without helper calls: numba keeps reference counts
-    for every array passed to a helper, ~10 ns each, which inside the per-observation loop cost more
+    for every array passed to a helper (atomic updates), which inside the per-observation loop cost more
     than the arithmetic.)
 
     Returns A (nz, nz), b (nz,), K (M, 3, nz), k (M, 3), q (N, 3) unit bearings in RCS,
