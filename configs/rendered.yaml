@@ -24,7 +24,7 @@ imu:
   gyro_bias: [-0.002, 0.02, 0.08]
   acc_bias: [-0.02, 0.12, 0.08]
   known_bias: initial
-frontend: {max_tracks: 200, ransac_threshold_px: 1.0, outlier_px: 2.0, without_ransac: true}
+frontend: {tracker: {max_tracks: 200, ransac_threshold_px: 1.0}, outlier_px: 2.0, without_ransac: true}
 windows: {n_frames: 5, stride: 3, step: 1, min_speed: 0.01}
 solvers:
   names: [p2o, o2o]

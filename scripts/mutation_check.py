@@ -178,13 +178,13 @@ MUTATIONS = [
       "self._noise = projection_noises(rig, config.pixel_sigma, config.cauchy_k, config.default_focal)",
       "self._noise = projection_noises(rig, config.pixel_sigma, None, config.default_focal)",
       ("tests/vio/test_vio.py", "-k", "cauchy")),
-    M("policy_zero_velocity_never_released", "policy", "visfm_gtsam/vio/policy.py",
+    M("policy_zero_velocity_never_released", "policy", "visfm_gtsam/vio/pipeline.py",
       'zv = self.init.policy == "static" and self._static(frame.t)', 'zv = self.init.policy == "static"',
       ("tests/vio/test_vio.py", "-k", "static_start_then_motion")),
-    M("policy_zero_velocity_never_applied", "policy", "visfm_gtsam/vio/policy.py",
+    M("policy_zero_velocity_never_applied", "policy", "visfm_gtsam/vio/pipeline.py",
       'zv = self.init.policy == "static" and self._static(frame.t)', "zv = False",
       ("tests/vio/test_vio.py", "-k", "static_start_then_motion")),
-    M("policy_static_ignores_tracks", "policy", "visfm_gtsam/vio/policy.py",
+    M("policy_static_ignores_tracks", "policy", "visfm_gtsam/vio/pipeline.py",
       "        if not np.median(d) < c.static_px:\n", "        if False:\n",
       ("tests/vio/test_vio.py", "-k", "static or constant_velocity")),
     # ------------------------------------------------------------------ readers
@@ -204,10 +204,186 @@ MUTATIONS = [
     M("frontend_ransac_threshold", "frontend", "visfm_gtsam/frontend/ransac.py",
       "    thr = threshold_px / focal_px\n", "    thr = 100.0 * threshold_px / focal_px\n",
       ("tests/frontend/test_frontend_ransac.py",), why="RANSAC accepts every match"),
+    M("frontend_stereo_epipolar_loose", "frontend", "visfm_gtsam/frontend/stereo.py",
+      "acc = fin & (epi <= config.stereo_epipolar_px)",
+      "acc = fin & (epi <= 100 * config.stereo_epipolar_px)",
+      ("tests/frontend/test_frontend_gates.py", "-k", "epipolar"),
+      why="stereo epipolar gate 100x looser: off-line matches on a repeated texture pass"),
+    M("frontend_fb_check_weakened", "frontend", "visfm_gtsam/frontend/track.py",
+      "bad = ~st_b.reshape(-1).astype(bool) | ~(err <= config.fb_threshold_px)",
+      "bad = ~st_b.reshape(-1).astype(bool) & ~(err <= config.fb_threshold_px)",
+      ("tests/frontend/test_frontend_gates.py", "-k", "fb"),
+      why="forward-backward check rejects only when the backward pass also failed"),
+    M("types_fisheye_k4_dropped", "types", "visfm_gtsam/types.py",
+      "thd = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3]))))",
+      "thd = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * d[2])))",
+      ("tests/test_lens.py",), why="equidistant k4 dropped from distort_normalized: 2.0 px at 89 deg"),
+    M("types_radtan_p2_dropped", "types", "visfm_gtsam/types.py",
+      "        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)",
+      "        xd = x * radial + 2 * p1 * x * y",
+      ("tests/test_lens.py",), why="radtan p2 dropped from the x term of distort_normalized"),
     M("frontend_keeps_ransac_rejects", "frontend", "visfm_gtsam/frontend/tracker.py",
       "            ok[idx[~inl]] = False\n", "            pass\n",
       ("tests/frontend/test_frontend_synthetic.py", "-k", "ransac_rejects"),
       why="the tracker keeps the matches its RANSAC rejected"),
+    # ------------------------------------------------------------------ loader conventions, image conversion
+    M("readers_timeshift_sign_asl_folder", "readers", "visfm_gtsam/recording.py",
+      "shift = 0.0 if kal is None else float(kal.timeshift[0])",
+      "shift = 0.0 if kal is None else -float(kal.timeshift[0])",
+      ("tests/io/test_loader_conventions.py", "-k", "timeshift"),
+      why="Kalibr timeshift with the wrong sign on the ASL-folder path only (t_imu = t_cam - shift)"),
+    M("readers_T_BS_imu_not_inverted", "readers", "visfm_gtsam/io/euroc.py",
+      "T = T_imu_b @ cam.T_imu_cam",
+      "T = T_b_imu @ cam.T_imu_cam",
+      ("tests/io/test_loader_conventions.py", "-k", "T_BS"),
+      why="T_imu_cam built with T_BS_imu instead of its inverse"),
+    M("readers_T_BS_imu_rotation_only_inverted", "readers", "visfm_gtsam/io/euroc.py",
+      "T_imu_b[:3, 3] = -T_b_imu[:3, :3].T @ T_b_imu[:3, 3]",
+      "T_imu_b[:3, 3] = -T_b_imu[:3, 3]",
+      ("tests/io/test_loader_conventions.py", "-k", "T_BS"),
+      why="IMU T_BS inverted by transposing the rotation only (translation not rotated)"),
+    M("readers_rosbag_big_endian_as_little", "readers", "visfm_gtsam/io/rosbag.py",
+      '.view(">u2" if msg.is_bigendian else "<u2")',
+      '.view("<u2")',
+      ("tests/io/test_loader_conventions.py", "-k", "endian"),
+      why="16-bit big-endian Image messages read as little-endian"),
+    M("readers_rosbag_uint16_bits_ignored", "readers", "visfm_gtsam/io/rosbag.py",
+      "img = gray_image(native, order, uint16_bits, name=where)",
+      "img = gray_image(native, order, 16, name=where)",
+      ("tests/io/test_image_conversion.py", "-k", "bags_decode or same_tracks"),
+      why="bag frames ignore uint16_bits: a 12-bit mono16 bag reaches the tracker as 0..15"),
+    M("readers_rosbag_rgb8_as_bgr", "readers", "visfm_gtsam/io/rosbag.py",
+      '"rgb8": (3, 1, "rgb")',
+      '"rgb8": (3, 1, "bgr")',
+      ("tests/io/test_image_conversion.py", "-k", "bags_decode or same_tracks"),
+      why="rgb8 messages converted in BGR order"),
+    M("readers_recording_bag_bits_default", "readers", "visfm_gtsam/recording.py",
+      "return (frontend if isinstance(frontend, FrontendConfig) else FrontendConfig()).uint16_bits",
+      "return 16",
+      ("tests/io/test_image_conversion.py", "-k", "same_tracks or streamed"),
+      why="load_recording does not pass FrontendConfig.uint16_bits to the bag"),
+    M("readers_recording_stream_bag_bits_dropped", "readers", "visfm_gtsam/recording.py",
+      "frames = bag.iter_frames(uint16_bits=_uint16_bits(frontend))",
+      "frames = bag.iter_frames()",
+      ("tests/io/test_image_conversion.py", "-k", "streamed"),
+      why="the streamed front end (stream=True) decodes bags at the default 16 bits"),
+    M("readers_recording_snapshot_not_converted", "readers", "visfm_gtsam/recording.py",
+      'img = to_gray(images[0], "images[0]", tracker.config.uint16_bits)',
+      "img = np.asarray(images[0])",
+      ("tests/io/test_image_conversion.py", "-k", "same_tracks"),
+      why="the overlay snapshot keeps raw 16-bit pixels instead of the documented uint8"),
+    M("readers_gray_image_fixed_shift", "readers", "visfm_gtsam/io/images.py",
+      "gray = np.minimum(gray >> (uint16_bits - 8), 255).astype(np.uint8)",
+      "gray = (gray >> 8).astype(np.uint8)",
+      ("tests/io/test_image_conversion.py", "-k", "significant_bits"),
+      why="the one conversion ignores the significant bits of 16-bit data"),
+    M("readers_gray_image_rgb_as_bgr", "readers", "visfm_gtsam/io/images.py",
+      '"rgb": cv2.COLOR_RGB2GRAY',
+      '"rgb": cv2.COLOR_BGR2GRAY',
+      ("tests/io/test_image_conversion.py", "-k", "channel_orders"), why="RGB order converted with BGR weights"),
+    M("readers_euroc_images_colour_as_rgb", "readers", "visfm_gtsam/io/images.py",
+      '{3: "bgr", 4: "bgra"}.get(img.shape[2])   # cv2 decodes BGR(A)',
+      '{3: "rgb", 4: "rgba"}.get(img.shape[2])   # cv2 decodes BGR(A)',
+      ("tests/io/test_image_conversion.py", "-k", "folder_images or same_tracks"),
+      why="colour PNGs of an ASL folder converted in RGB order (cv2 decodes BGR)"),
+    M("frontend_to_gray_colour_as_rgb", "frontend", "visfm_gtsam/frontend/tracker.py",
+      'order = "bgr" if image.shape[2] == 3 else "bgra"',
+      'order = "rgb" if image.shape[2] == 3 else "rgba"',
+      ("tests/io/test_image_conversion.py", "-k", "colour_built"),
+      why="the tracker's to_gray takes colour arrays as RGB instead of BGR"),
+    M("frontend_tracker_bits_dropped", "frontend", "visfm_gtsam/frontend/tracker.py",
+      'g = to_gray(images[c], f"images[{c}]", self.config.uint16_bits)',
+      'g = to_gray(images[c], f"images[{c}]")',
+      ("tests/io/test_image_conversion.py", "-k", "same_tracks or visfm_track"),
+      why="the tracker ignores FrontendConfig.uint16_bits (16-bit folder images)"),
+    M("cli_overlay_uint16_bits_ignored", "cli", "visfm_gtsam/cli/track.py",
+      'gray_image(img, order, uint16_bits, name="snapshot image")',
+      'gray_image(img, order, 16, name="snapshot image")',
+      ("tests/io/test_image_conversion.py", "-k", "overlay"),
+      why="visfm track overlay shifts 16-bit data by 8 whatever uint16_bits"),
+    # ------------------------------------------------------------ window contract, keyframes, gyro prediction, noise
+    M("recording_window_short_by_one", "recording", "visfm_gtsam/recording.py",
+      "self.frames[i0:i0 + span + 1]",
+      "self.frames[i0:i0 + span]",
+      ("tests/test_recording_window.py",),
+      why="Recording.window one frame short at the end: 14 frames from 12.1 s instead of 15 from 12.0 s"),
+    M("smoother_keyframe_parallax_inverted", "smoother", "visfm_gtsam/vio/smoother.py",
+      "return bool(np.median(ang) >= c.kf_parallax_deg)",
+      "return bool(np.median(ang) < c.kf_parallax_deg)",
+      ("tests/vio/test_keyframes.py",),
+      why="keyframe parallax test inverted: a keyframe every kf_min_dt without parallax, none with it"),
+    M("smoother_keyframe_uncompensated", "smoother", "visfm_gtsam/vio/smoother.py",
+      "R_c = self._R_ic[0].T @ R_rel @ self._R_ic[0]",
+      "R_c = np.eye(3)",
+      ("tests/vio/test_keyframes.py",),
+      why="keyframe parallax without rotation compensation: pure rotation makes keyframes"),
+    M("smoother_keyframe_track_ratio_off", "smoother", "visfm_gtsam/vio/smoother.py",
+      "if len(common) < c.kf_track_ratio * len(prev):",
+      "if False:",
+      ("tests/vio/test_keyframes.py",), why="kf_track_ratio ignored"),
+    M("frontend_camera_rotation_transposed", "frontend", "visfm_gtsam/frontend/geometry.py",
+      "return b_R_c.T @ b0_R_b1.T @ b_R_c",
+      "return b_R_c.T @ b0_R_b1 @ b_R_c",
+      ("tests/frontend/test_gyro_prediction.py",), why="gyro prediction of KLT with the body rotation transposed"),
+    M("frontend_camera_rotation_extrinsic_swapped", "frontend", "visfm_gtsam/frontend/geometry.py",
+      "return b_R_c.T @ b0_R_b1.T @ b_R_c",
+      "return b_R_c @ b0_R_b1.T @ b_R_c.T",
+      ("tests/frontend/test_gyro_prediction.py",),
+      why="camera-IMU rotation applied the wrong way round (invisible with an identity extrinsic)"),
+    M("frontend_rotate_pixels_transposed", "frontend", "visfm_gtsam/frontend/geometry.py",
+      "rays = homogeneous(undistort_pixels(camera, uv)) @ c1_R_c0.T",
+      "rays = homogeneous(undistort_pixels(camera, uv)) @ c1_R_c0",
+      ("tests/frontend/test_gyro_prediction.py",), why="infinite homography with the camera rotation transposed"),
+    M("frontend_tracker_guess_transposed", "frontend", "visfm_gtsam/frontend/tracker.py",
+      "c1_R_c0 = camera_rotation(cam0, b0_R_b1)\n",
+      "c1_R_c0 = camera_rotation(cam0, b0_R_b1.T)\n",
+      ("tests/frontend/test_gyro_prediction.py",),
+      why="the tracker's KLT guess from the transposed gyroscope rotation"),
+    M("preintegration_acc_walk_unsquared", "graph", "visfm_gtsam/graph/build.py",
+      "p.setBiasAccCovariance(noise.acc_random_walk ** 2 * I3)",
+      "p.setBiasAccCovariance(noise.acc_random_walk * I3)",
+      ("tests/graph/test_preintegration_noise.py",),
+      why="accelerometer bias random walk given to gtsam as a sigma, not a covariance"),
+    M("preintegration_gyro_walk_unsquared", "graph", "visfm_gtsam/graph/build.py",
+      "p.setBiasOmegaCovariance(noise.gyro_random_walk ** 2 * I3)",
+      "p.setBiasOmegaCovariance(noise.gyro_random_walk * I3)",
+      ("tests/graph/test_preintegration_noise.py",), why="gyroscope bias walk not squared"),
+    M("init_growth_accept_inverted", "policy", "visfm_gtsam/vio/init_policy.py",
+      "if out.ok and (not do_refine or out.tilt_std_deg <= config.max_tilt_std_deg):",
+      "if out.ok and (not do_refine or out.tilt_std_deg > config.max_tilt_std_deg):",
+      ("tests/cli/test_init_growth.py", "-k", "stops or limit"),
+      why="window growth accept rule inverted: stops at the first window above the tilt limit"),
+    M("init_growth_best_is_largest_tilt", "policy", "visfm_gtsam/vio/init_policy.py",
+      "if out.ok and (best is None or out.tilt_std_deg < best[0].tilt_std_deg):",
+      "if out.ok and (best is None or out.tilt_std_deg > best[0].tilt_std_deg):",
+      ("tests/cli/test_init_growth.py", "-k", "stops or limit"),
+      why="with no window under the limit, the least confident one is returned"),
+    # ------------------------------------------------------------ sensor truth: time offset, stated IMU noise
+    M("time_offset_window_shift_sign", "time_offset", "visfm_gtsam/closed_form/time_offset.py",
+      "    obs = Observations(o.t + shift, o.cam, o.point_id, o.xy, o.frame_t + shift)\n",
+      "    obs = Observations(o.t - shift, o.cam, o.point_id, o.xy, o.frame_t - shift)\n",
+      ("tests/closed_form/test_time_offset.py",), why="observations shifted the wrong way: Kalibr's sign flipped"),
+    M("time_offset_std_unscaled", "time_offset", "visfm_gtsam/closed_form/time_offset.py",
+      "            std = float(np.sqrt(cov[0, 0] * cost / dof))",
+      "            std = float(np.sqrt(cov[0, 0]))",
+      ("tests/closed_form/test_time_offset.py",), why="offset std not scaled by the residual variance"),
+    M("init_policy_offset_sign", "policy", "visfm_gtsam/vio/init_policy.py",
+      "                shift = delta\n",
+      "                shift = -delta\n",
+      ("tests/vio/test_init_policy.py", "-k", "time_offset"), why="the estimated offset applied with the wrong sign"),
+    M("pipeline_later_frames_unshifted", "policy", "visfm_gtsam/vio/pipeline.py",
+      "                f = Frame(f.t + self._shift, f.cam, f.point_id, f.xy, f.t_obs + self._shift)",
+      "                f = Frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)",
+      ("tests/vio/test_init_policy.py", "-k", "time_offset"),
+      why="frames after initialisation reach the smoother on the camera clock"),
+    M("config_stated_noise_ignored", "config", "visfm_gtsam/vio/config.py",
+      "        use_stated = stated is not None and stated.usable\n",
+      "        use_stated = False\n",
+      ("tests/vio/test_init_policy.py", "-k", "noise"), why="the calibration's stated IMU noise dropped"),
+    M("config_noise_not_in_smoother", "config", "visfm_gtsam/vio/config.py",
+      "                                   smoother=dataclasses.replace(self.smoother, imu=noise))",
+      "                                   smoother=self.smoother)",
+      ("tests/vio/test_init_policy.py", "-k", "noise"), why="the resolved IMU noise does not reach the smoother"),
 ]
 
 
@@ -243,7 +419,25 @@ def make_copy(base: Path) -> Path:
         if (ROOT / rel).exists():
             (dst / rel).parent.mkdir(parents=True, exist_ok=True)
             os.symlink(ROOT / rel, dst / rel)
+    share_numba_cache(dst)
     return dst
+
+
+def share_numba_cache(dst: Path) -> None:
+    """Copy numba's compiled kernels into the copy, so that it does not compile them again.
+
+    numba keys its cache on the source file's modification time and size: copytree keeps both
+    (copy2), so an untouched ``_kernels.py`` loads the shared entries, and a mutated one (other
+    size or time) recompiles as it must.  Warm the cache first (any numba run on the tree).
+    """
+    src = ROOT / "visfm_gtsam" / "__pycache__"
+    if not src.is_dir():
+        return
+    out = dst / "visfm_gtsam" / "__pycache__"
+    out.mkdir(exist_ok=True)
+    for f in src.iterdir():
+        if f.suffix in (".nbi", ".nbc"):
+            shutil.copy2(f, out / f.name)
 
 
 def env_for(copy: Path, backend: str) -> dict:
@@ -374,10 +568,12 @@ def main(argv=None) -> int:
                 say(f"  {o.result:8s} {o.seconds:6.1f} s  {o.extra.get('backend', '')}  "
                     f"{' '.join(o.extra.get('tests', ()))}  {o.detail if o.result != 'passed' else ''}")
             if bad:
-                say("baseline failed: fix the tests (or the package) before judging mutations")
-                print(json.dumps({"total": len(selected), "caught": 0, "missed": [m.name for m in selected],
-                                  "baseline": "failed"}))
-                return 1
+                # a failing baseline says nothing about the mutations: report it as what it is
+                say("baseline FAILED: the unmodified tests fail here, so no mutation can be judged; fix the "
+                    "tests (or the package) first")
+                print(json.dumps({"baseline": "failed", "total": len(selected),
+                                  "failing": [f"{o.extra.get('backend', '')}: {o.detail}" for o in bad]}))
+                return 2
         with ThreadPoolExecutor(max_workers=args.jobs) as ex:
             outcomes = list(ex.map(lambda m: run_mutation(base, m, args.timeout, args.keep), selected))
     finally:

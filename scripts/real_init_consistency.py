@@ -32,7 +32,7 @@ from visfm_gtsam.closed_form import DEFAULT_GATES
 from visfm_gtsam.recording import load_recording
 from visfm_gtsam.lie import angle_between
 from visfm_gtsam.cli.init import init_at
-from visfm_gtsam.vio.policy import run_vio
+from visfm_gtsam.vio.pipeline import run_vio
 
 SETTINGS = [  # frames, stride, solver, refine, accelerometer bias: "known", "9x9" (estimated in the closed form) or ""
     (10, 2, "p2o", False, ""), (10, 2, "p2o", True, ""),

@@ -33,7 +33,7 @@ from visfm_gtsam.lie import angle_between
 from visfm_gtsam.recording import Recording, load_recording
 from visfm_gtsam.types import Frame, Rig
 from visfm_gtsam.vio.interpolate import smooth_frames
-from visfm_gtsam.vio.policy import run_vio
+from visfm_gtsam.vio.pipeline import run_vio
 
 V102 = Path(__file__).resolve().parents[1] / "tests" / "data" / "euroc_v102_imu_gt_40s"
 

@@ -7,7 +7,7 @@
 
 The rig is EuRoC-like (752 x 480 x ``--scale``, EuRoC's intrinsics and radtan distortion, 11 cm
 stereo baseline; ``--fisheye``: 512 x 512 equidistant, ~190 deg diagonal); the IMU noise and
-biases EuRoC-like (:data:`visfm_gtsam.sim.rendered.EUROC_IMU_NOISE`).  Deterministic with the seed.
+biases EuRoC-like (:data:`visfm_gtsam.sim.rendered.EUROC_LIKE_IMU`).  Deterministic with the seed.
 """
 
 from __future__ import annotations

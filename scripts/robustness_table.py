@@ -164,7 +164,7 @@ def _graph_rows(seed: int):
     from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
     from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
     from visfm_gtsam.io import read_eqvio, read_euroc, read_tum
-    from visfm_gtsam.vio.policy import VioConfig, run_vio
+    from visfm_gtsam.vio.pipeline import VioConfig, run_vio
     from harness_io import write_valid_files
     from visfm_gtsam.sim.stream import simulate_stream
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from visfm_gtsam.vio.smoother import SmootherConfig
 from visfm_gtsam.metrics import ate_rmse, drift_errors
-from visfm_gtsam.vio.policy import InitPolicyConfig, VioConfig, run_vio
+from visfm_gtsam.vio.config import InitConfig, VioConfig
+from visfm_gtsam.vio.pipeline import run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.stream import simulate_stream
 
@@ -41,7 +42,7 @@ def main(argv=None) -> int:
                                            ("mono, rolling shutter", False, 2e-5, 10)):
         s = simulate_stream(np.random.default_rng(args.seed), duration=args.duration, sigma_px=0.5, imu_noise=NOISE,
                             rig=make_rig(stereo=stereo, row_time=row_time))
-        cfg = VioConfig(policy=InitPolicyConfig(static_init=False, window_frames=frames, window_stride=3),
+        cfg = VioConfig(init=InitConfig(static_init=False, window_frames=frames, window_stride=3, grow_frames=()),
                         smoother=SmootherConfig(pixel_sigma=0.5))
         run = run_vio(s.imu, s.rig, s.frames, cfg)
         est = run.estimates

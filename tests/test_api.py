@@ -102,7 +102,7 @@ def test_raise_for_status_turns_a_status_into_an_exception():
 #: Stages bottom up (docs/design.md, "Layout"): a module may import its own rank or below.
 _RANK = {
     "errors": 0, "_checks": 0, "lie": 0, "types": 0, "states": 0, "backend": 0, "_kernels": 0,
-    "kinematics": 0, "metrics": 0, "config": 0,
+    "kinematics": 0, "metrics": 0, "config": 0, "imu_noise": 0,
     "closed_form": 1, "io": 1,
     "sim": 2, "frontend": 2,
     "graph": 3,

@@ -17,6 +17,7 @@ import logging as _logging
 from .closed_form import DEFAULT_GATES, NO_GATES, OutlierConfig, QualityGates, solve_o2o, solve_p2o
 from .closed_form.gyro_bias import GyroBiasEstimate, estimate_gyro_bias
 from .errors import ConfigError, DataFormatError, DegenerateWindowError, InputError, VisfmError
+from .imu_noise import EUROC_IMU_NOISE, ImuNoiseModel
 from .kinematics import ImuKinematics, KinematicTerms
 from .states import StateTrajectory
 from .types import (Camera, ClosedFormDiagnostics, ClosedFormResult, Frame, ImuData, Observations, Rig, Status, Window,
@@ -30,11 +31,13 @@ _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 #: closed form) never imports gtsam.
 _LAZY = {
     "refine": "graph.refine", "RefineConfig": "graph.refine", "RefineResult": "graph.refine",
-    "IterationRecord": "graph.refine", "GraphConfig": "graph.build", "ImuNoiseModel": "graph.build",
+    "IterationRecord": "graph.refine", "GraphConfig": "graph.build",
     "build_graph": "graph.build", "export_for_smoother": "graph.export", "HandOff": "graph.export",
     "VioSmoother": "vio.smoother", "SmootherConfig": "vio.smoother", "FrameEstimate": "vio.smoother",
-    "run_vio": "vio.policy", "VioConfig": "vio.policy", "VioPipeline": "vio.policy",
-    "InitPolicyConfig": "vio.policy", "initialise_window": "vio.initialise", "InitOutcome": "vio.initialise",
+    "run_vio": "vio.pipeline", "VioConfig": "vio.config", "VioPipeline": "vio.pipeline",
+    "InitPolicyConfig": "vio.pipeline", "InitConfig": "vio.config", "ImuConfig": "vio.config",
+    "initialise_from": "vio.init_policy", "InitDecision": "vio.init_policy",
+    "initialise_window": "vio.initialise", "InitOutcome": "vio.initialise",
     "load_recording": "recording", "Recording": "recording",
 }
 
@@ -56,5 +59,5 @@ __all__ = [
     "solve_p2o", "solve_o2o", "ClosedFormResult", "ClosedFormDiagnostics", "Status",
     "QualityGates", "DEFAULT_GATES", "NO_GATES", "OutlierConfig", "ImuKinematics", "KinematicTerms",
     "VisfmError", "InputError", "DataFormatError", "ConfigError", "DegenerateWindowError",
-    "estimate_gyro_bias", "GyroBiasEstimate", "StateTrajectory", *_LAZY,
+    "estimate_gyro_bias", "GyroBiasEstimate", "StateTrajectory", "ImuNoiseModel", "EUROC_IMU_NOISE", *_LAZY,
 ]

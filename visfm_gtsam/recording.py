@@ -46,9 +46,12 @@ class Recording:
     tracks: where the tracks came from ("file", "frontend", "groundtruth"); frontend_stats:
     the front end's :class:`FrontendStats` (None otherwise); images: the lazy image source
     (``source[i] -> (t, [image per camera])``) when there are images, else None; imu_noise:
-    the IMU noise parameters of the data (``ImuNoiseParams``) when it states them, else None;
+    the IMU noise the data's calibration states (:class:`~visfm_gtsam.imu_noise.ImuNoiseModel`, source
+    "calibration"), else None;
     snapshot: with the front end, one frame for an overlay picture -- a dict with ``t`` (s),
-    ``image`` (camera 0, uint8) and ``trails`` ({point id: (k, 2) pixels over the last frames}).
+    ``image`` (camera 0, uint8) and ``trails`` ({point id: (k, 2) pixels over the last frames});
+    time_offset: the camera-IMU offset the frame times already include, s (Kalibr's
+    ``timeshift_cam_imu`` of camera 0, t_imu = t_cam + offset; 0 when no calibration states one).
     """
 
     name: str
@@ -64,6 +67,7 @@ class Recording:
     images: object = None
     imu_noise: object = None
     snapshot: object = None
+    time_offset: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -236,7 +240,8 @@ def _stream_child(spec, frontend, q) -> None:
 
             kal, kimu = _read_calib(calib, imu_calib)
             bag = open_rosbag(path, kal, imu_calib=kimu)
-            rig, imu, it, n = bag.rig, bag.imu, _prefetch(bag.iter_frames()), len(bag.frame_times)
+            frames = bag.iter_frames(uint16_bits=_uint16_bits(frontend))
+            rig, imu, it, n = bag.rig, bag.imu, _prefetch(frames), len(bag.frame_times)
 
         def send(f):
             q.put(("frame", (f.t, np.asarray(f.cam), np.asarray(f.point_id), np.asarray(f.xy), np.asarray(f.t_obs))))
@@ -258,7 +263,8 @@ def is_rosbag(path) -> bool:
 
 
 def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=None, frontend=None,
-                   euroc_pixel_sigma: float = 0.5, seed: int = 0, progress=None, stream: bool = False) -> Recording:
+                   euroc_pixel_sigma: float = 0.5, seed: int = 0, progress=None, stream: bool = False,
+                   start: float | None = None, max_frames: int | None = None) -> Recording:
     """Read a supported data source (see the module doc) into a :class:`Recording`.
 
     tracks: one of :data:`TRACK_SOURCES`.  calib / imu_calib: Kalibr ``camchain-imucam.yaml`` /
@@ -271,6 +277,11 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
     so :meth:`Recording.window` needs ``stream=False``).  The child is started with
     multiprocessing's "spawn" method: a script that streams must guard its entry point with
     ``if __name__ == "__main__":``, as multiprocessing requires.
+    start (s from the data start) and max_frames: for an image source, run the front end only on
+    the frames from the first one at or after ``start``, at most ``max_frames`` of them (what
+    ``visfm init`` needs: its window and the window's growth); tracks then begin at ``start``.  A
+    ``start`` past the last frame is an InputError before any image is read.  Other sources
+    ignore them (their tracks are in the file).
     """
     from .io._common import as_path
     from .io.eqvio import default_eqvio_path, read_eqvio
@@ -281,6 +292,12 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
     check_int("seed", seed, minimum=0)
     if progress is not None and not callable(progress):
         raise InputError("progress", "None or a callable wrapping the frame iterable", describe(progress))
+    start = finite_scalar("start", start, allow_none=True)
+    check_int("max_frames", max_frames, minimum=1, allow_none=True)
+    if stream and (start is not None or max_frames is not None):
+        raise InputError("start", "None with stream=True (a stream runs the front end over every frame)",
+                         repr(start if start is not None else max_frames))
+    sel = (start, max_frames)
     if path is None:
         p = default_eqvio_path()
     else:
@@ -293,9 +310,9 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
         if tracks == "groundtruth":
             raise InputError("tracks", "'auto' or 'frontend' for a ROS bag (a bag has no ground truth to "
                              "synthesise tracks from)", repr(tracks))
-        return _rosbag(p, cams, frontend, progress, stream, calib, imu_calib)
+        return _rosbag(p, cams, frontend, progress, stream, calib, imu_calib, sel)
     if p.is_dir():
-        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, calib, imu_calib)
+        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, calib, imu_calib, sel)
     if tracks != "auto" or cams[0] is not None:
         raise InputError("tracks" if tracks != "auto" else "calib",
                          "nothing else for an EqVIO CSV (it holds its tracks and calibration)",
@@ -326,7 +343,7 @@ def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_fram
     """
     from collections import deque
 
-    from .frontend import FeatureTracker, FrontendConfig
+    from .frontend import FeatureTracker, FrontendConfig, to_gray
 
     if frontend is not None and not isinstance(frontend, FrontendConfig):
         raise InputError("frontend", "None or a FrontendConfig", describe(frontend))
@@ -352,14 +369,36 @@ def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_fram
             recent.append(dict(zip(ids.tolist(), uv)))
             if k >= at:
                 trails = {i: np.array([d[i] for d in recent if i in d]) for i in ids.tolist()}
-                img = np.asarray(images[0])
+                img = to_gray(images[0], "images[0]", tracker.config.uint16_bits)
                 snapshot = {"t": float(t), "image": img.copy(), "trails": trails}
                 recent.clear()
         k += 1
     return out, tracker.stats, snapshot
 
 
-def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib) -> Recording:
+def _uint16_bits(frontend) -> int:
+    """The significant bits of 16-bit images for the front end ``frontend`` (a FrontendConfig or None;
+    anything else gets the default here and is refused by :func:`_run_frontend`)."""
+    from .frontend import FrontendConfig
+
+    return (frontend if isinstance(frontend, FrontendConfig) else FrontendConfig()).uint16_bits
+
+
+def _select(times: np.ndarray, sel, where: str) -> np.ndarray:
+    """Indices of the frames ``sel = (start, max_frames)`` keeps (all when both are None)."""
+    start, n = sel
+    idx = np.arange(times.shape[0])
+    if start is not None:
+        if times.shape[0] == 0 or start > times[-1]:
+            last = f"{times[-1]:.2f}" if times.shape[0] else "none"
+            raise InputError("--t0", f"a time inside the images of {where} (last frame at {last} s)", f"{start!r}")
+        idx = idx[times >= start - 1e-9]
+    if n is not None:
+        idx = idx[:n]
+    return idx
+
+
+def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib, sel=(None, None)) -> Recording:
     from .io.rosbag import open_rosbag
 
     kal, kimu = cams
@@ -370,14 +409,18 @@ def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib) -> Reco
     if stream:
         fs = FrameStream(("rosbag", p, calib, imu_calib), bag.rig, bag.imu, frontend, len(bag.frame_times))
         return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=fs, t0_abs=float(bag.t0_abs), truth=None,
-                         source="rosbag", path=p, tracks="frontend", imu_noise=bag.imu_noise)
-    frames, stats, snap = _run_frontend(bag.rig, bag.imu, bag.iter_frames(), frontend, progress,
-                                        len(bag.frame_times))
+                         source="rosbag", path=p, tracks="frontend", imu_noise=bag.imu_noise,
+                         time_offset=float(bag.timeshift[0]))
+    idx = _select(bag.frame_times, sel, str(p))
+    t_lo = float(bag.frame_times[idx[0]]) if idx.size else None
+    t_hi = float(bag.frame_times[idx[-1]]) if idx.size else None
+    it = bag.iter_frames(t_lo, t_hi, uint16_bits=_uint16_bits(frontend))
+    frames, stats, snap = _run_frontend(bag.rig, bag.imu, it, frontend, progress, int(idx.size))
     if not frames:
         raise InputError("DATA", "a bag whose images give feature tracks", f"{p}: no tracks")
     return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=frames, t0_abs=float(bag.t0_abs), truth=None,
                      source="rosbag", path=p, tracks="frontend", frontend_stats=stats, images=None,
-                     imu_noise=bag.imu_noise, snapshot=snap)
+                     imu_noise=bag.imu_noise, snapshot=snap, time_offset=float(bag.timeshift[0]))
 
 
 def _has_images(mav0: Path) -> bool:
@@ -385,7 +428,7 @@ def _has_images(mav0: Path) -> bool:
 
 
 def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress, stream=False, calib=None,
-           imu_calib=None) -> Recording:
+           imu_calib=None, sel=(None, None)) -> Recording:
     from .io.euroc import read_euroc, resolve_mav0
 
     d = read_euroc(p)
@@ -417,11 +460,14 @@ def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progre
     if stream:
         fs = FrameStream(("euroc", mav0, names, d.t0_ns, shift, calib, imu_calib), rig, d.imu, frontend, len(src))
         return Recording(name=p.name, imu=d.imu, rig=rig, frames=fs, t0_abs=float(d.t0_abs), truth=d.ground_truth,
-                         source="euroc", path=p, tracks="frontend", images=src, imu_noise=noise)
-    it = _prefetch((t + shift, imgs) for t, imgs in src)
-    frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src))
+                         source="euroc", path=p, tracks="frontend", images=src, imu_noise=noise,
+                         time_offset=shift)
+    idx = _select(src.times + shift, sel, f"{p}") if sel != (None, None) else None
+    items = (src[int(i)] for i in idx) if idx is not None else iter(src)
+    it = _prefetch((t + shift, imgs) for t, imgs in items)
+    frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src) if idx is None else int(idx.size))
     if not frames:
         raise InputError(f"{p}: mav0/cam*/data", "images that give feature tracks", "no tracks")
     return Recording(name=p.name, imu=d.imu, rig=rig, frames=frames, t0_abs=float(d.t0_abs), truth=d.ground_truth,
                      source="euroc", path=p, tracks="frontend", frontend_stats=stats, images=src, imu_noise=noise,
-                     snapshot=snap)
+                     snapshot=snap, time_offset=shift)

@@ -376,7 +376,13 @@ def undistort_pixels(camera: Camera, uv: np.ndarray) -> np.ndarray:
         xy[ok] = bearings[ok, :2] / bearings[ok, 2:3]
         return xy
     dist = camera.dist if camera.dist is not None else np.zeros(4)
-    return cv2.undistortPoints(pts, camera.K, dist, criteria=crit).reshape(-1, 2)
+    K = camera.K
+    if K[0, 1] != 0.0:  # cv2.undistortPoints ignores the skew: take it out of the pixels first
+        pts = pts.copy()
+        pts[:, 0, 0] -= K[0, 1] * (pts[:, 0, 1] - K[1, 2]) / K[1, 1]
+        K = K.copy()
+        K[0, 1] = 0.0
+    return cv2.undistortPoints(pts, K, dist, criteria=crit).reshape(-1, 2)
 
 
 def distort_normalized(camera: Camera, xy: np.ndarray) -> np.ndarray:
@@ -394,6 +400,14 @@ def distort_normalized(camera: Camera, xy: np.ndarray) -> np.ndarray:
         thd = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3]))))
         s = np.where(r > 1e-12, thd / np.where(r > 1e-12, r, 1), 1.0)
         xd, yd = x * s, y * s
+    elif d.shape[0] > 5 and np.any(d[5:] != 0):
+        # the rational / thin-prism / tilted models (8, 12, 14 coefficients): OpenCV's own projection,
+        # the model undistort_pixels inverts
+        import cv2
+
+        P = np.concatenate([xy, np.ones((xy.shape[0], 1))], axis=1).reshape(-1, 1, 3)
+        uv, _ = cv2.projectPoints(P, np.zeros(3), np.zeros(3), np.eye(3), np.asarray(d, dtype=np.float64))
+        xd, yd = uv.reshape(-1, 2).T
     else:
         dd = np.zeros(5)
         dd[: min(5, d.shape[0])] = d[:5]

@@ -81,13 +81,15 @@ def test_console_script_runs_and_help():
 def test_vio_config_preset_equals_defaults_and_overrides(tmp_path):
 
     from visfm_gtsam import ConfigError
-    from visfm_gtsam.cli.demo import load_vio_config
-    from visfm_gtsam.vio.policy import VioConfig
+    from visfm_gtsam.vio.config import load_vio_config
+    from visfm_gtsam.vio.config import VioConfig
 
     preset = ROOT / "configs" / "vio.yaml"
-    assert load_vio_config(preset) == VioConfig()
-    cfg = load_vio_config(preset, ["smoother.pixel_sigma=0.7", "policy.window_frames=12"])
-    assert cfg.smoother.pixel_sigma == 0.7 and cfg.policy.window_frames == 12
+    assert load_vio_config(preset) == VioConfig()  # a preset states only what it changes
+    cfg = load_vio_config(preset, ["smoother.pixel_sigma=0.7", "init.window_frames=12"])
+    assert cfg.smoother.pixel_sigma == 0.7 and cfg.init.window_frames == 12
+    # the former section name "policy" still reads as "init"
+    assert load_vio_config(None, ["policy.window_frames=12"]).init.window_frames == 12
     with pytest.raises(ConfigError, match="valid keys of smoother"):
         load_vio_config(None, ["smoother.pixel_sgima=1"])
 

@@ -10,6 +10,7 @@ from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory
 from visfm_gtsam.sim.truth import TruthKinematics
 
 from conftest import make_sequence
+from tolerances import solve_tol, within
 
 SOLVERS = [solve_p2o, solve_o2o]
 
@@ -36,11 +37,17 @@ def test_exact_kinematics_recover_state_to_machine_precision(solver, stereo, acc
     kin = TruthKinematics(sw.traj, sw.truth, sw.window.t_end)
     res = solver(sw.window, acc_bias=acc_bias, gravity=gravity, kinematics=kin, gates=NO_GATES)
     tr = sw.truth
-    assert np.linalg.norm(res.v0 - tr.v0) / np.linalg.norm(tr.v0) < 1e-9
-    assert np.linalg.norm(res.g0 - tr.g0) / 9.81 < 1e-9
-    if acc_bias:  # relative to the accelerations it competes with (|g0|)
-        assert np.linalg.norm(res.acc_bias - ba) / 9.81 < 1e-9
-    assert point_errors(res.point_ids, res.points, tr.point_ids, tr.points).max() < 1e-9
+    # exact data: the error is rounding only, bounded through the reduced system's conditioning
+    # (tests/tolerances.py); cond 57-3e4 here, so the bound is ~1e-11 to ~1e-8 relative
+    tol = solve_tol(res.diagnostics.cond, len(sw.window.obs))
+    z_true = np.r_[tr.v0, tr.g0, ba]
+    z_est = np.r_[res.v0, res.g0, res.acc_bias]
+    within(np.linalg.norm(z_est - z_true) / np.linalg.norm(z_true), tol, "state (v0, g0, b_a), relative")
+    within(np.linalg.norm(res.v0 - tr.v0) / np.linalg.norm(tr.v0), tol * np.linalg.norm(z_true)
+           / np.linalg.norm(tr.v0), "v0, relative to |v0|")
+    scale = np.abs(tr.points).max()
+    within(point_errors(res.point_ids, res.points, tr.point_ids, tr.points).max() / scale, tol,
+           "points, relative to the scene size")
     assert np.all(res.depths > 0)
 
 
@@ -150,12 +157,15 @@ def test_invariant_to_observation_order_and_point_ids(solver, stereo_seq):
     renamed = np.array([new_ids[i] for i in o.point_id])
     obs2 = Observations(o.t[perm], o.cam[perm], renamed[perm], o.xy[perm], o.frame_t[perm])
     res = solver(w.with_obs(obs2))
-    assert np.allclose(res.v0, ref.v0, rtol=0, atol=1e-9)
-    assert np.allclose(res.g0, ref.g0, rtol=0, atol=1e-9)
-    assert np.allclose(res.depths, ref.depths[perm], atol=1e-8)
+    # only the summation order differs: rounding-level agreement through the system's conditioning
+    tol = solve_tol(ref.diagnostics.cond, len(w.obs))
+    state = np.linalg.norm(np.r_[ref.v0, ref.g0])
+    within(np.r_[res.v0 - ref.v0, res.g0 - ref.g0], tol * state, "v0, g0 after reordering")
+    depth = np.abs(ref.depths).max()
+    within(res.depths - ref.depths[perm], tol * depth, "depths after reordering")
     back = {v: k for k, v in new_ids.items()}
     order = np.argsort([back[i] for i in res.point_ids])
-    assert np.allclose(res.points[order], ref.points, atol=1e-8)
+    within(res.points[order] - ref.points, tol * depth, "points after reordering")
 
 
 def test_invariant_to_world_frame():

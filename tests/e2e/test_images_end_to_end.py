@@ -12,6 +12,8 @@ import pytest
 
 from conftest import DATA, EUROC_V102
 from visfm_gtsam.cli import main
+from visfm_gtsam.cli.init import init_at
+from visfm_gtsam.recording import load_recording
 from visfm_gtsam.io.convert import asl_to_rosbag
 from visfm_gtsam.io.euroc import read_euroc
 from visfm_gtsam.io.tum import read_tum
@@ -20,6 +22,10 @@ from visfm_gtsam.sim.rendered import euroc_like_rig, render_sequence
 from visfm_gtsam.types import Camera, Rig
 
 STATIC = DATA / "euroc_v101_static"
+
+#: The 3 s rendered flights are shorter than the default initialisation window (15 frames every 3rd,
+#: 2.1 s): their streams start with a 10-frame window every 2nd frame (0.9 s), set through the tree.
+SHORT = ["--set", "init.window_frames=10", "--set", "init.window_stride=2"]
 
 
 def _json(capsys):
@@ -44,7 +50,7 @@ def flight(tmp_path_factory):
 
 def test_vio_on_a_rendered_folder_meets_the_ate_target(flight, tmp_path, capsys):
     out = tmp_path / "traj.txt"
-    assert main(["vio", str(flight), "--out", str(out), "--quiet", "--no-plots"]) == 0
+    assert main(["vio", str(flight), "--out", str(out), "--quiet", "--no-plots", *SHORT]) == 0
     text = capsys.readouterr().out
     assert "tracks: frontend" in text
     assert _ate(flight, out) < 0.03  # measured 0.004 m (target 0.05)
@@ -70,10 +76,20 @@ def test_track_then_init_on_the_csv_gives_the_same_answer(flight, tmp_path, caps
     assert (tmp_path / "tracks_overlay.png").stat().st_size > 10_000
     assert main(["init", str(csv), "--t0", "0.5", "--json"]) == 0
     a = _json(capsys)
-    assert main(["init", str(flight), "--t0", "0.5", "--json"]) == 0
-    b = _json(capsys)
+    # the same tracks through the library: the front end over the whole folder, as visfm track ran it
+    b = init_at(None, 0.5, recording=load_recording(flight))
     assert a["tracks"] == "file" and b["tracks"] == "frontend"
     assert np.allclose(a["v0_imu"], b["v0_imu"], atol=1e-9) and np.allclose(a["g0_imu"], b["g0_imu"], atol=1e-9)
+    # visfm init on the folder tracks only from t0 (the frames its windows can use): other tracks,
+    # the same answer within the window's accuracy
+    assert main(["init", str(flight), "--t0", "0.5", "--json"]) == 0
+    c = _json(capsys)
+    assert c["status"] == "ok" and c["t0"] == pytest.approx(a["t0"], abs=1e-9)
+    gt = read_euroc(flight).ground_truth
+    s = gt.at(np.array([c["t0"]]))
+    v_true = s.R_w[0].T @ s.v_w[0]
+    errs = [100.0 * velocity_error(np.array(r["v0_imu"]), v_true) for r in (a, c)]
+    assert max(errs) < 4.0, errs  # percent; measured ...
 
 
 @pytest.mark.parametrize("version", ["ros1", "ros2"])
@@ -82,9 +98,9 @@ def test_a_bag_with_kalibr_files_gives_the_folder_trajectory(flight, tmp_path, v
     paths = asl_to_rosbag(flight, bag, version=version)
     ref = tmp_path / "ref.txt"
     out = tmp_path / "bag.txt"
-    assert main(["vio", str(flight), "--out", str(ref), "--quiet", "--no-plots"]) == 0
+    assert main(["vio", str(flight), "--out", str(ref), "--quiet", "--no-plots", *SHORT]) == 0
     assert main(["vio", str(bag), "--calib", str(paths["camchain"]), "--imu-calib", str(paths["imu_yaml"]),
-                 "--out", str(out), "--quiet", "--no-plots"]) == 0
+                 "--out", str(out), "--quiet", "--no-plots", *SHORT]) == 0
     capsys.readouterr()
     a, b = _ate(flight, ref), _ate(flight, out)
     assert abs(a - b) <= 0.1 * a + 1e-4  # same images, same calibration: measured identical
@@ -106,7 +122,7 @@ def test_fisheye_stereo_runs_end_to_end(tmp_path, capsys):
                            model="equidistant") for c in base.cameras))
     folder = render_sequence(tmp_path / "fish", motion="flight", duration=3.0, seed=5, rig=rig)
     out = tmp_path / "traj.txt"
-    assert main(["vio", str(folder), "--out", str(out), "--quiet", "--no-plots"]) == 0
+    assert main(["vio", str(folder), "--out", str(out), "--quiet", "--no-plots", *SHORT]) == 0
     capsys.readouterr()
     assert _ate(folder, out) < 0.03  # measured 0.010 m (target 0.05); 0.004 m at 512 x 512 over 6 s
     # (python scripts/render_sequence.py F --fisheye --duration 6 --seed 5 && visfm vio F)

@@ -169,8 +169,10 @@ def test_track_sequence_returns_observations(texture):
     assert len(frames) == 2 and frames[1].t == DT
 
 
-def test_the_tracker_drops_the_matches_its_ransac_rejects(texture, monkeypatch):
-    """Gross mismatches injected into the tracker's own KLT output never reach its frames."""
+@pytest.mark.parametrize("ransac", [True, False], ids=["ransac_on", "ransac_off"])
+def test_the_tracker_drops_the_matches_its_ransac_rejects(texture, monkeypatch, ransac):
+    """Gross mismatches injected into the tracker's own KLT output never reach its frames; with
+    ``ransac=False`` (the stage switched off explicitly) every one of them does."""
     import visfm_gtsam.frontend.tracker as tracker_mod
 
     rig = _rig(stereo=False)
@@ -178,7 +180,7 @@ def test_the_tracker_drops_the_matches_its_ransac_rejects(texture, monkeypatch):
     omega, v = np.array([0.1, 0.3, 0.05]), np.array([0.4, 0.1, 0.1])
     pose = constant_twist(omega, v)
     imu = constant_twist_imu(omega, 0.0, 4 * DT)
-    tr = FeatureTracker(rig, FrontendConfig())
+    tr = FeatureTracker(rig, FrontendConfig(ransac=ransac))
     rng = np.random.default_rng(5)
     bad_ids: list = []
     real_klt = tracker_mod.klt_track
@@ -197,6 +199,12 @@ def test_the_tracker_drops_the_matches_its_ransac_rejects(texture, monkeypatch):
         frame = tr.process(k * DT, scene.render(k * DT, pose), imu)
     out = set(frame.point_id.tolist())
     assert len(bad_ids) > 40
+    if not ransac:
+        assert tr.stats.rejected_ransac == 0
+        # the last frame's corrupted tracks are all output (earlier ones may have left the image)
+        last = bad_ids[-max(1, len(bad_ids) // 4):]
+        assert sum(i in out for i in last) >= 0.5 * len(last)
+        return
     # measured: every corrupted track dropped; allow 5 % slack
     assert len([i for i in bad_ids if i in out]) <= 0.05 * len(bad_ids)
     assert tr.stats.rejected_ransac >= 0.9 * len(bad_ids)

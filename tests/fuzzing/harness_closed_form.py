@@ -431,7 +431,7 @@ def _m_configs(rng, imu, obs, cam):
             v = -2.0
         return (lambda: QualityGates(**{f: v})), f"QualityGates:{f}"
     if k == 2:
-        f = str(rng.choice(["n_sigma", "floor_px", "focal_px", "ransac_threshold_px"]))
+        f = str(rng.choice(["n_sigma", "floor_px", "focal_px", "consensus_threshold_px"]))
         v = [-1.0, np.nan, "2", None][int(rng.integers(4))]
         return (lambda: OutlierConfig(**{f: v})), f"OutlierConfig:{f}"
     if k == 3:

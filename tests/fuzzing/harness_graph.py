@@ -182,7 +182,7 @@ def _m_configs(rng, base):
     if k == 0:
         f = str(rng.choice(["gyro_noise_density", "acc_noise_density", "gyro_random_walk", "acc_random_walk",
                             "integration_sigma"]))
-        v = _bad_real(rng)
+        v = _bad_real(rng, allow_zero=f != "integration_sigma")  # zero densities: a noise-free simulation
         return (lambda: ImuNoiseModel(**{f: v})), f"ImuNoiseModel:{f}"
     if k == 1:
         f = str(rng.choice(["pixel_sigma", "gyro_bias_sigma", "acc_bias_sigma", "hold_sigma", "gauge_position_sigma",
@@ -227,8 +227,8 @@ def _m_configs(rng, base):
             v = _pick(rng, BAD_FLAGS) if f in ("estimate_gyro_bias", "acc_bias", "static_init") else _bad_real(rng)
         return (lambda: InitPolicyConfig(**{f: v})), f"InitPolicyConfig:{f}"
     if k == 6:
-        f = str(rng.choice(["policy", "smoother", "gravity"]))
-        v = {"policy": _pick(rng, [None, {}, SmootherConfig()]), "smoother": _pick(rng, [None, {}, InitPolicyConfig()])
+        f = str(rng.choice(["init", "smoother", "imu", "frontend"]))
+        v = {"init": _pick(rng, [None, {}, SmootherConfig()]), "smoother": _pick(rng, [None, {}, InitPolicyConfig()])
              }.get(f, _bad_real(rng))
         return (lambda: VioConfig(**{f: v})), f"VioConfig:{f}"
     v = _pick(rng, BAD_REALS[:5])

@@ -23,7 +23,9 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from visfm_gtsam import InputError, Observations, Rig, Status, solve_p2o
 from visfm_gtsam.graph import GraphConfig, RefineConfig, build_graph, export_for_smoother, refine
 from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
-from visfm_gtsam.vio.policy import VioConfig, VioPipeline, run_vio
+from visfm_gtsam.imu_noise import ImuNoiseModel
+from visfm_gtsam.vio.config import ImuConfig, VioConfig
+from visfm_gtsam.vio.pipeline import VioPipeline, run_vio
 from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.degenerate import degenerate_scene
 from harness_graph import GraphFuzzBase, check_refine, random_malformed_graph_call, random_refine_case
@@ -112,8 +114,10 @@ def test_seed_without_landmarks_is_too_few_points(base):
     (lambda b: VioSmoother.from_state(b.stream.rig, 0.0, np.eye(3), *[np.zeros(3)] * 4, sigmas=(0.1,) * 3), "sigmas"),
     (lambda b: VioSmoother.from_refine(b.result, b.stream.window(30, 5, 3)), "window"),
     (lambda b: b.smoother().predict("later"), "t"),
-    (lambda b: VioConfig(gravity=-9.81), "gravity"),
-    (lambda b: VioConfig(policy=None), "policy"),
+    (lambda b: VioConfig(imu=ImuConfig(gravity=-9.81)), "imu.gravity"),
+    (lambda b: GraphConfig(imu=ImuNoiseModel(gyro_noise_density=0.0)), "graph.imu"),
+    (lambda b: ImuConfig(acc_noise_density=0.0), "imu.acc_noise_density"),
+    (lambda b: VioConfig(init=None), "init"),
     (lambda b: run_vio(b.stream.imu, b.stream.rig, b.stream.frames[:5][::-1]), "frame.t"),
     (lambda b: run_vio(b.stream.imu, b.stream.rig, ["frame"]), "frame"),
     (lambda b: VioPipeline(b.stream.rig, b.stream.imu).add_frame(None), "frame"),

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from visfm_gtsam.errors import DataFormatError, InputError
-from visfm_gtsam.io.euroc import ImuNoiseParams, read_euroc, read_euroc_camera_yaml
+from visfm_gtsam.imu_noise import ImuNoiseModel
+from visfm_gtsam.io.euroc import read_euroc, read_euroc_camera_yaml
 from visfm_gtsam.io.euroc_write import write_euroc
 from visfm_gtsam.sim.render import project_visible
 from visfm_gtsam.sim.rendered import (EUROC_IMU_NOISE, correspondences, euroc_like_rig, exact_tracks,
@@ -100,7 +101,7 @@ def test_exact_tracks_saved_and_consistent(rendered):
 def test_equidistant_and_global_shutter_round_trip(tmp_path):
     rig = euroc_like_rig(scale=0.1, model="equidistant")
     imu = ImuData(np.arange(5) * 0.005, np.ones((5, 3)) * 0.1, np.tile([0.0, 0.0, 9.81], (5, 1)))
-    noise = ImuNoiseParams(1e-4, 2e-5, 2e-3, 3e-3)
+    noise = ImuNoiseModel(gyro_noise_density=1e-4, gyro_random_walk=2e-5, acc_noise_density=2e-3, acc_random_walk=3e-3)
     frames = [(0.0, [np.zeros((48, 75), np.uint8)] * 2), (0.01, [np.full((48, 75), 7, np.uint8)] * 2)]
     write_euroc(tmp_path, imu=imu, rig=rig, frames=iter(frames), imu_noise=noise, t0_ns=123)
     data = read_euroc(tmp_path)

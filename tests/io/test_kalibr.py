@@ -7,7 +7,8 @@ import pytest
 import yaml
 
 from visfm_gtsam.errors import DataFormatError
-from visfm_gtsam.io.euroc import ImuNoiseParams, read_euroc_camera_yaml
+from visfm_gtsam.imu_noise import ImuNoiseModel
+from visfm_gtsam.io.euroc import read_euroc_camera_yaml
 from visfm_gtsam.io.kalibr import KalibrCameras, read_kalibr_camchain, read_kalibr_imu
 from visfm_gtsam.lie import so3_exp
 
@@ -211,8 +212,8 @@ def test_imu_yaml(tmp_path, nested):
     p = _write(tmp_path, {"imu0": IMU_YAML} if nested else IMU_YAML, "imu.yaml")
     ki = read_kalibr_imu(p)
     assert ki.topic == "/imu0" and ki.path == p
-    assert ki.noise == ImuNoiseParams(gyro_noise_density=0.00016, gyro_random_walk=2.2e-05, acc_noise_density=0.0028,
-                                      acc_random_walk=0.00086, rate_hz=200.0)
+    assert ki.noise == ImuNoiseModel(gyro_noise_density=0.00016, gyro_random_walk=2.2e-05, acc_noise_density=0.0028,
+                                     acc_random_walk=0.00086, rate_hz=200.0, source="calibration", path=str(p))
 
 
 @pytest.mark.parametrize("change, match", [

@@ -10,7 +10,8 @@ from visfm_gtsam.graph import GraphConfig, RefineConfig, refine
 from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
 from visfm_gtsam.lie import so3_log
 from visfm_gtsam.metrics import drift_errors
-from visfm_gtsam.vio.policy import InitPolicyConfig, VioConfig, run_vio
+from visfm_gtsam.vio.config import InitConfig, VioConfig
+from visfm_gtsam.vio.pipeline import run_vio
 from visfm_gtsam.sim import ImuNoise, Trajectory, constant_velocity_trajectory, make_rig, static_trajectory
 from visfm_gtsam.sim import walking_trajectory
 from visfm_gtsam.types import Frame
@@ -42,7 +43,7 @@ def stereo_stream():
 
 
 def test_stereo_30s_drift_and_velocity(stereo_stream, backend):
-    cfg = VioConfig(policy=InitPolicyConfig(static_init=False, window_frames=7, window_stride=3),
+    cfg = VioConfig(init=InitConfig(static_init=False, window_frames=7, window_stride=3, grow_frames=()),
                     smoother=isam2_config(pixel_sigma=0.5))
     run = run_vio(stereo_stream.imu, stereo_stream.rig, stereo_stream.frames, cfg)
     assert run.init.policy == "closed_form" and run.init.t < 3.0
@@ -65,7 +66,7 @@ def test_stereo_30s_drift_and_velocity(stereo_stream, backend):
 def test_mono_rolling_shutter_20s(backend):
     s = simulate_stream(np.random.default_rng(4), duration=20.0, sigma_px=0.5, imu_noise=NOISE,
                         rig=make_rig(stereo=False, row_time=2e-5))
-    cfg = VioConfig(policy=InitPolicyConfig(static_init=False, window_frames=10, window_stride=3),
+    cfg = VioConfig(init=InitConfig(static_init=False, window_frames=10, window_stride=3, grow_frames=()),
                     smoother=isam2_config(pixel_sigma=0.5))
     run = run_vio(s.imu, s.rig, s.frames, cfg)
     assert run.init.policy == "closed_form" and run.stats["resets"] == 0
@@ -222,7 +223,7 @@ def test_constant_velocity_is_not_a_static_start():
     s = simulate_stream(np.random.default_rng(3), duration=3.0, sigma_px=0.5,
                         traj=constant_velocity_trajectory((0.5, 0.0, 0.0)),
                         imu_noise=ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3))
-    pipe_cfg = VioConfig(policy=InitPolicyConfig(max_attempts=3), smoother=isam2_config(pixel_sigma=0.5))
+    pipe_cfg = VioConfig(init=InitConfig(max_attempts=3, grow_frames=()), smoother=isam2_config(pixel_sigma=0.5))
     run = run_vio(s.imu, s.rig, s.frames, pipe_cfg)
     assert run.init.policy != "static"
 
@@ -243,7 +244,7 @@ def _with_offset_outliers(frames, frac, rng, lo_px=6.0, hi_px=12.0, focal=460.0)
 
 
 def _run_smoother(s, frames, cauchy_k):
-    cfg = VioConfig(policy=InitPolicyConfig(static_init=False, window_frames=7, window_stride=3),
+    cfg = VioConfig(init=InitConfig(static_init=False, window_frames=7, window_stride=3, grow_frames=()),
                     smoother=isam2_config(pixel_sigma=0.5, cauchy_k=cauchy_k))
     run = run_vio(s.imu, s.rig, frames, cfg)
     assert run.init.policy == "closed_form"

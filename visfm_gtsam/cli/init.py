@@ -11,59 +11,68 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import check_bool, check_int, describe, finite_scalar, float_array
+from .._checks import check_bool, check_int, describe, finite_scalar
 from ..closed_form import QualityGates
 from ..errors import InputError
 from ..recording import Recording, load_recording
-from ..types import ImuData
-from ..vio.initialise import INIT_REFINE, frames_window, initialise_window
+from ..vio.config import InitConfig, VioConfig
+from ..vio.init_policy import initialise_from, known_acc_bias_config
 
 __all__ = ["InitDefaults", "init_at"]
 
 
 @dataclass(frozen=True)
 class InitDefaults:
-    """The window of ``visfm init`` on real 20 Hz data (see docs/real_data.md): 15 frames every 3rd
-    frame, i.e. 2.1 s; then longer windows at the same stride (``grow``: 3.0, 4.05, 6.0 s) while the
-    window is refused or its gravity direction is weakly determined (LM's marginal tilt std above
-    ``max_tilt_std_deg``): rotation over a longer window separates the accelerometer bias from the
-    tilt.  When the data holds fewer frames than the default window, the window is shortened to fit
-    (at least 3 frames; every frame when fewer than 5 fit at the default stride)."""
+    """The first window and the growth schedule of ``visfm init`` as the help text shows them: the
+    defaults of the ``init`` section (:class:`visfm_gtsam.vio.config.InitConfig`), which ``visfm
+    vio`` uses too.  When the data holds fewer frames than the default window, the window is
+    shortened to fit (at least 3 frames; every frame when fewer than 5 fit at the default stride)."""
 
-    frames: int = 15
-    stride: int = 3
-    grow: tuple = (21, 28, 41)
-    max_tilt_std_deg: float = 0.15
+    frames: int = InitConfig.window_frames
+    stride: int = InitConfig.window_stride
+    grow: tuple = InitConfig.grow_frames
+    max_tilt_std_deg: float = InitConfig.max_tilt_std_deg
 
 
-def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = None, solver: str = "p2o",
+_UNSET = object()
+
+
+def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = None, solver: str | None = None,
             do_refine: bool = True, recording=None, known_acc_bias=None, gates: QualityGates | None = None,
-            acc_bias: bool = False, grow=InitDefaults.grow, max_tilt_std_deg: float = InitDefaults.max_tilt_std_deg,
-            tracks: str = "auto", calib=None, imu_calib=None) -> dict:
+            acc_bias: bool | None = None, grow=_UNSET, max_tilt_std_deg: float | None = None,
+            tracks: str = "auto", calib=None, imu_calib=None, config: VioConfig | None = None,
+            progress=None) -> dict:
     """``visfm init``: initialise on the window starting at the first frame at or after t0.
 
-    frames / stride: the first window (None: :class:`InitDefaults`, shortened to fit short data).
-    grow: window sizes (frames, same stride) tried in turn after ``frames`` while the window is
-    refused or (with LM) its marginal gravity-direction std exceeds ``max_tilt_std_deg``; the first
-    that passes is returned, else the accepted one with the smallest tilt std, else the first
-    window's refusal.  A size reaching past the data is clipped to the data's end.  ``()`` or None:
-    the single window.  ``attempts`` in the result lists (frames, window_s, status, tilt_std_deg)
-    per window tried.
-    gates: quality gates of the closed form (default :data:`DEFAULT_GATES`).
-    acc_bias: the 9x9 closed form that estimates the accelerometer bias.
+    config: the configuration tree (:class:`VioConfig`; its ``init`` section is the policy,
+    :func:`visfm_gtsam.vio.init_policy.initialise_from`, shared with ``visfm vio``; its ``imu``
+    section with the recording's stated noise gives the IMU noise).  The keyword arguments
+    frames / stride / solver / gates / acc_bias / grow / max_tilt_std_deg override that section
+    (None: the section's value).  frames / stride None with the default window: shortened to fit
+    short data.  grow: window sizes (frames, same stride) tried after ``frames`` (``()``: the single
+    window); a size reaching past the data is clipped to the data's end.
     known_acc_bias (3,) m/s^2 (gtsam sign): an accelerometer bias known from elsewhere (a previous
     run, a calibration); it is removed from the IMU and held in LM.
     tracks, calib, imu_calib: how to load ``data`` (:func:`visfm_gtsam.recording.load_recording`);
-    ignored with ``recording``.
+    ignored with ``recording``.  On images the front end runs only on the frames the window and its
+    growth can use (from the first frame at or after t0), so tracks begin at t0; ``progress``
+    wraps that frame iterable (e.g. tqdm).
     Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu, g0_imu, acc_bias,
-    gyro_bias, iterations, solver; plus details, among them ``tracks``: where the tracks came from).
+    gyro_bias, iterations, solver; time_offset, time_offset_std, time_offset_source, tilt_std_deg,
+    velocity_std, imu_noise_source, warnings; plus details, among them ``tracks``: where the tracks
+    came from, and ``attempts``: (frames, window_s, status, tilt_std_deg) per window tried).
     """
+    if config is not None and not isinstance(config, VioConfig):
+        raise InputError("config", "None or a VioConfig", describe(config))
+    cfg = config if config is not None else VioConfig()
+    ic = cfg.init
     defaults = frames is None and stride is None
-    frames = InitDefaults.frames if frames is None else frames
-    stride = InitDefaults.stride if stride is None else stride
+    frames = ic.window_frames if frames is None else frames
+    stride = ic.window_stride if stride is None else stride
     for name, v in (("frames", frames), ("stride", stride)):
         check_int(f"--{name}", v, minimum=3 if name == "frames" else 1)
     check_bool("do_refine", do_refine)
+    solver = ic.solver if solver is None else solver
     if solver not in ("p2o", "o2o"):
         raise InputError("--solver", "'p2o' or 'o2o'", repr(solver))
     t0 = finite_scalar("--t0", t0)
@@ -71,11 +80,17 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         raise InputError("--t0", "seconds from the start of the data (>= 0)", repr(t0))
     if recording is not None and not isinstance(recording, Recording):
         raise InputError("recording", "None or a Recording", describe(recording))
-    grow = tuple(grow or ())
+    grow = ic.grow_frames if grow is _UNSET else tuple(grow or ())
     for f in grow:
         check_int("grow", f, minimum=3, expected="window sizes in frames (integers >= 3)")
-    max_tilt = finite_scalar("max_tilt_std_deg", max_tilt_std_deg, positive=True)
-    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib) if recording is None else recording
+    max_tilt = ic.max_tilt_std_deg if max_tilt_std_deg is None else finite_scalar(
+        "max_tilt_std_deg", max_tilt_std_deg, positive=True)
+    if recording is None:
+        need = (max((frames, *grow)) - 1) * stride + 1  # the largest window of the schedule
+        rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, frontend=cfg.frontend,
+                             start=t0, max_frames=need, progress=progress)
+    else:
+        rec = recording
     i0 = rec.frame_index_at(t0)
     n_fit = (len(rec.frames) - 1 - i0) // stride + 1  # frames a window from i0 can hold at this stride
     if defaults and n_fit < frames:
@@ -91,61 +106,52 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     if i0 + span >= len(rec.frames):
         raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
                          f"(last start {rec.frames[len(rec.frames) - 1 - span].t:.2f} s)", f"{t0!r}")
+    over = {"window_frames": frames, "window_stride": stride, "solver": solver, "grow_frames": grow,
+            "max_tilt_std_deg": max_tilt}
+    if gates is not None:
+        over["gates"] = gates
+    if acc_bias is not None:
+        over["acc_bias"] = acc_bias
+    cfg = dataclasses.replace(cfg, init=dataclasses.replace(ic, **over)).resolved(rec.imu_noise)
+    ic = cfg.init
     imu = rec.imu
-    refine_config = INIT_REFINE
     ba = None
     if known_acc_bias is not None:
-        ba = float_array("--acc-bias", known_acc_bias, (3,))
-        imu = ImuData(imu.t, imu.gyro, imu.acc - ba)
-        refine_config = dataclasses.replace(refine_config, graph=dataclasses.replace(refine_config.graph,
-                                                                                     estimate_acc_bias=False))
-    sizes = [frames]
-    for f in sorted(grow):
-        f = min(f, n_fit)
-        if f > sizes[-1]:
-            sizes.append(f)
-    attempts = []
-    best = first = None
-    elapsed = 0.0
-    for n_frames in sizes:
-        window = frames_window(imu, rec.rig, rec.frames[i0:i0 + (n_frames - 1) * stride + 1], stride)
-        if window is None:
-            if first is None:
-                raise InputError("--t0", "a window with feature tracks", f"no track in the window at {t0!r}")
-            break
-        out = initialise_window(window, solver=solver, do_refine=do_refine, refine_config=refine_config,
-                                gates=gates, acc_bias=acc_bias)
-        tilt = out.tilt_std_deg
-        elapsed += out.elapsed
-        attempts.append({"frames": n_frames, "window_s": float(window.t_end - window.t0), "status": out.status,
-                         "tilt_std_deg": tilt if np.isfinite(tilt) else None})
-        first = (out, n_frames) if first is None else first
-        if out.ok and (best is None or tilt < best[0].tilt_std_deg):
-            best = (out, n_frames)
-        if out.ok and (not do_refine or tilt <= max_tilt):
-            break
-    out, n_frames = best if best is not None else first
+        ic, imu, ba = known_acc_bias_config(ic, imu, known_acc_bias)
+    dec = initialise_from(imu, rec.rig, rec.frames, i0, ic, gravity=cfg.gravity, prior_offset=rec.time_offset,
+                          do_refine=do_refine)
+    out = dec.outcome
     window = out.window
     cf = out.closed_form
+    noise = cfg.imu_noise
 
     def vec(x):
         return [float(v) for v in np.asarray(x)]
 
-    tilt = out.tilt_std_deg
+    def fin(x):
+        return float(x) if x is not None and np.isfinite(x) else None
+
+    warnings = list(dec.warnings)
+    if noise.source == "default" and rec.source != "eqvio":
+        warnings.append("IMU noise: no calibration states it; EuRoC's ADIS16448 values assumed")
     return {
         "t0": float(window.t0), "t0_abs": float(window.t0 + rec.t0_abs), "status": out.status, "reason": out.reason,
         "v0_imu": vec(out.v0), "g0_imu": vec(out.g0),
         "acc_bias": vec(out.acc_bias if ba is None else out.acc_bias + ba), "gyro_bias": vec(out.gyro_bias),
         "acc_bias_known": ba is not None,
         "iterations": out.iterations, "solver": solver, "refined": out.refine is not None,
+        "time_offset": float(dec.time_offset), "time_offset_std": fin(dec.time_offset_std),
+        "time_offset_source": dec.time_offset_source, "time_offset_note": dec.time_offset_note,
+        "tilt_std_deg": fin(out.tilt_std_deg), "velocity_std": fin(out.velocity_std),
+        "weak": dec.weak,
+        "imu_noise_source": noise.source, "imu_noise": noise.describe(),
+        "warnings": warnings,
         "tracks": rec.tracks,
-        "frames": n_frames, "stride": stride, "window_s": float(window.t_end - window.t0),
+        "frames": dec.frames, "stride": stride, "window_s": float(window.t_end - window.t0),
         "n_observations": len(window.obs), "n_points": int(cf.diagnostics.n_points),
         "n_dropped_tracks": out.n_dropped_tracks,
-        "tilt_std_deg": tilt if np.isfinite(tilt) else None,
-        "velocity_std": out.velocity_std if np.isfinite(out.velocity_std) else None,
-        "attempts": attempts,
-        "elapsed_ms": elapsed * 1e3,
+        "attempts": list(dec.attempts),
+        "elapsed_ms": dec.elapsed * 1e3,
         "closed_form": {"status": str(cf.status), "reason": cf.reason, "v0_imu": vec(cf.v0), "g0_imu": vec(cf.g0),
                         "cond": float(cf.diagnostics.cond), "parallax_deg": float(cf.diagnostics.parallax_deg)},
     }

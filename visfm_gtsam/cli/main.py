@@ -51,6 +51,21 @@ def _add_source(p, tracks: bool = True):
     p.add_argument("--imu-calib", default=None, metavar="IMU_YAML", help="Kalibr imu.yaml (noise, IMU topic)")
 
 
+def _add_config(p):
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="YAML preset of the configuration tree (sections frontend, imu, init, smoother); it "
+                        "states only what it changes")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one value of the tree, e.g. --set init.window_frames=21 --set "
+                        "frontend.max_tracks=150 --set imu.acc_noise_density=0.02 (repeatable)")
+
+
+def _load_config(args):
+    from ..vio.config import load_vio_config
+
+    return load_vio_config(args.config, args.set)
+
+
 def _add_init(sub):
     from .init import InitDefaults
     d = InitDefaults()
@@ -60,7 +75,7 @@ def _add_init(sub):
     p.add_argument("--frames", type=int, default=None,
                    help=f"frames in the window (default {d.frames}, fewer when the data is shorter)")
     p.add_argument("--stride", type=int, default=None, help=f"use every S-th frame (default {d.stride})")
-    p.add_argument("--solver", choices=("p2o", "o2o"), default="p2o")
+    p.add_argument("--solver", choices=("p2o", "o2o"), default=None, help="default: init.solver (p2o)")
     p.add_argument("--no-refine", action="store_true", help="closed form only (no LM)")
     p.add_argument("--acc-bias", default=None, metavar="BX,BY,BZ",
                    help="known accelerometer bias, m/s^2, gtsam sign (removed and held; e.g. from a previous vio)")
@@ -68,6 +83,7 @@ def _add_init(sub):
                    help=f"only the first window (default: also {', '.join(map(str, d.grow))} frames while the "
                         f"window is refused or its gravity tilt std exceeds {d.max_tilt_std_deg:g} deg)")
     _add_source(p)
+    _add_config(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.set_defaults(func=_run_init)
 
@@ -86,9 +102,16 @@ def _run_init(args) -> int:
         if ba is None or len(ba) != 3:
             raise InputError("--acc-bias", "three comma-separated numbers BX,BY,BZ", repr(args.acc_bias))
     kw = {"grow": ()} if args.no_grow else {}
+    cfg = _load_config(args)
+    bar = None
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+
+        def bar(it):
+            return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="track")
     rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
                   do_refine=not args.no_refine, known_acc_bias=ba, tracks=args.tracks, calib=args.calib,
-                  imu_calib=args.imu_calib, **kw)
+                  imu_calib=args.imu_calib, config=cfg, progress=bar, **kw)
     if args.json:
         print(json.dumps(rep))
     else:
@@ -100,10 +123,9 @@ def _run_init(args) -> int:
 def _add_vio(sub):
     p = sub.add_parser("vio", help="initialise and run iSAM2 VIO to the end of the data")
     p.add_argument("data", nargs="?", default=None, help=_DATA_HELP)
-    p.add_argument("--config", default=None, help="YAML file mapping onto VioConfig (policy, smoother, gravity)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config field, e.g. --set smoother.pixel_sigma=0.7 (repeatable)")
-    p.add_argument("--out", default="traj.txt", help="TUM trajectory file; a .csv and PNGs go next to it")
+    _add_config(p)
+    p.add_argument("--out", default="traj.txt", help="TUM trajectory file; a .csv, PNGs and the resolved "
+                                                      "configuration go next to it")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_source(p)
@@ -111,7 +133,7 @@ def _add_vio(sub):
 
 
 def _run_vio(args) -> int:
-    from .demo import run_vio_command
+    from .vio import run_vio_command
     return run_vio_command(args.data, out=args.out, config_file=args.config, overrides=args.set,
                            plots=not args.no_plots, progress=not args.quiet, tracks=args.tracks,
                            calib=args.calib, imu_calib=args.imu_calib)
@@ -123,13 +145,15 @@ def _add_track(sub):
     p.add_argument("--out", default="tracks.csv", help="tracks CSV (.csv or .csv.gz); an overlay PNG goes next to it")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_source(p, tracks=False)
+    _add_config(p)
     p.set_defaults(func=_run_track)
 
 
 def _run_track(args) -> int:
     from .track import run_track_command
+    cfg = _load_config(args)
     return run_track_command(args.data, out=args.out, calib=args.calib, imu_calib=args.imu_calib,
-                             progress=not args.quiet)
+                             config=cfg, progress=not args.quiet)
 
 
 def _add_experiment(sub):

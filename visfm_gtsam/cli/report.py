@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.tum import write_tum
-from ..vio.policy import VioRun
+from ..vio.pipeline import VioRun
 
 __all__ = ["write_run", "summary_lines", "CSV_COLUMNS"]
 
@@ -131,10 +131,22 @@ def summary_lines(run: VioRun) -> list[str]:
         lines.append(f"never initialised: {ini.attempts} closed-form attempts, last failure: "
                      f"{ini.failures[-1][1] + ': ' + ini.failures[-1][2] if ini.failures else 'none'}")
         return lines
-    how = {"static": "static initialisation (gravity from the mean specific force, zero velocity)",
-           "closed_form": "closed form (p2o + gyro bias) refined by LM"}[ini.policy]
+    if ini.policy == "static":
+        how = "static initialisation (gravity from the mean specific force, zero velocity)"
+    else:
+        out = ini.outcome
+        parts = [out.solver] + (["gyro bias"] if out.gyro is not None else [])
+        how = f"closed form ({' + '.join(parts)}) refined by LM"
+        dec = ini.decision
+        if dec is not None:
+            how += f", {dec.frames}-frame window ({out.window.t_end - out.window.t0:.2f} s)"
     lines.append(f"initialised at t = {ini.t:.2f} s by {how}, after {ini.attempts} closed-form attempt(s) "
                  f"({ini.elapsed * 1e3:.0f} ms spent initialising)")
+    std = "" if ini.time_offset_std is None else f" +- {ini.time_offset_std * 1e3:.2f} ms"
+    lines.append(f"camera-IMU time offset: {ini.time_offset * 1e3:+.2f} ms{std} ({ini.time_offset_source}; "
+                 "t_imu = t_cam + offset, applied to every frame)")
+    for w in ini.warnings:
+        lines.append(f"warning: {w}")
     if ini.failures:
         from collections import Counter
 

@@ -17,14 +17,22 @@ from ..errors import InputError
 __all__ = ["run_track_command", "write_overlay"]
 
 
-def write_overlay(snapshot: dict, path: Path) -> Path:
-    """PNG of ``snapshot['image']`` with each track's trail (green) and current position (red)."""
+def write_overlay(snapshot: dict, path: Path, uint16_bits: int = 16) -> Path:
+    """PNG of ``snapshot['image']`` with each track's trail (green) and current position (red).
+
+    The image: grayscale, or BGR / BGRA uint8 (kept in colour); 16-bit data with ``uint16_bits``
+    significant bits (``FrontendConfig.uint16_bits``), through :func:`visfm_gtsam.io.images.gray_image`.
+    """
     import cv2
 
-    img = snapshot["image"]
-    if img.dtype != np.uint8:
-        img = (img >> 8).astype(np.uint8) if img.dtype == np.uint16 else img.astype(np.uint8)
-    vis = cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img.copy()
+    from ..io.images import gray_image
+
+    img = np.asarray(snapshot["image"])
+    if img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] in (3, 4):
+        vis = np.ascontiguousarray(img[:, :, :3])
+    else:
+        order = None if img.ndim == 2 else {3: "bgr", 4: "bgra"}.get(img.shape[2])
+        vis = cv2.cvtColor(gray_image(img, order, uint16_bits, name="snapshot image"), cv2.COLOR_GRAY2BGR)
     for trail in snapshot["trails"].values():
         pts = np.round(trail).astype(np.int32)
         if pts.shape[0] > 1:
@@ -37,23 +45,35 @@ def write_overlay(snapshot: dict, path: Path) -> Path:
     return path
 
 
-def run_track_command(data, *, out: str, calib=None, imu_calib=None, progress: bool = True,
-                      print_fn=print) -> int:
-    """Run the front end over ``data`` (an image folder or a bag), write the tracks CSV and an overlay."""
+def run_track_command(data, *, out: str, calib=None, imu_calib=None, frontend=None, config=None,
+                      progress: bool = True, print_fn=print) -> int:
+    """Run the front end over ``data`` (an image folder or a bag), write the tracks CSV and an overlay.
+
+    config: the configuration tree (:class:`visfm_gtsam.vio.config.VioConfig`), whose ``frontend``
+    section runs the front end and which is written beside the tracks (``<stem>_config.yaml``);
+    frontend: a :class:`visfm_gtsam.frontend.FrontendConfig` instead (without ``config``; None: the
+    defaults).  Its ``uint16_bits`` reaches the bag decoding, the tracker and the overlay alike."""
     import sys
 
+    from ..frontend import FrontendConfig
     from ..io.eqvio import write_eqvio
     from ..recording import load_recording
-    from .demo import _output_path
+    from ..vio.config import VioConfig
+    from ._paths import output_path, write_resolved_config
 
-    out = _output_path(out)
+    if config is not None:
+        if not isinstance(config, VioConfig):
+            raise InputError("config", "None or a VioConfig", type(config).__name__)
+        frontend = config.frontend
+    out = output_path(out)
     bar = None
     if progress:
         from tqdm import tqdm
 
         def bar(it):
             return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="track")
-    rec = load_recording(data, tracks="frontend", calib=calib, imu_calib=imu_calib, progress=bar)
+    rec = load_recording(data, tracks="frontend", calib=calib, imu_calib=imu_calib, frontend=frontend, progress=bar)
+    bits = (frontend if isinstance(frontend, FrontendConfig) else FrontendConfig()).uint16_bits
     write_eqvio(out, imu=rec.imu, rig=rec.rig, frames=rec.frames, t0_abs=rec.t0_abs,
                 meta={"source": str(rec.path), "tracks": "visfm frontend"})
     s = rec.frontend_stats
@@ -66,6 +86,9 @@ def run_track_command(data, *, out: str, calib=None, imu_calib=None, progress: b
     if rec.snapshot is not None:
         ov = Path(f"{out.with_suffix('') if out.suffix != '.gz' else out.with_suffix('').with_suffix('')}"
                   "_overlay.png")
-        paths.append(str(write_overlay(rec.snapshot, ov)))
+        paths.append(str(write_overlay(rec.snapshot, ov, bits)))
+    if config is not None:
+        stem = out.with_suffix("").with_suffix("") if out.suffix == ".gz" else out.with_suffix("")
+        paths.append(str(write_resolved_config(config, stem.with_suffix(".csv"))))
     print_fn("outputs: " + ", ".join(paths))
     return 0

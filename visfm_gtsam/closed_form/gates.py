@@ -4,90 +4,105 @@ A failing gate turns the result into ``ok=False`` with a :class:`Status` and a
 reason that names the measured value and the threshold; the numbers are still
 returned (they are what the solver computed).  Gates detect windows whose
 state is *unobservable or nearly so*; they do not promise accuracy (see the
-single-camera note at the end).
+single-camera note at the end).  Below, each gate's rule, its default and why.
+What each gate's quantity measures on good windows, on the named scenes of
+:mod:`visfm_gtsam.sim.degenerate` and on broken inputs is printed by
+``python scripts/gate_calibration.py`` (tables in docs/robustness.md, "Gate
+thresholds and what they were measured on").
 
-Defaults, calibrated on the paper's set-up (800 Hz IMU with 2e-3 m/s^2/sqrt(Hz)
-and 1.7e-4 rad/s/sqrt(Hz) noise, 30 Hz VGA, 5 frames every 3rd frame, 100
-points at 1-15 m, 0.3-1 px pixel noise; 30 walking windows per configuration,
-and the named scenes of :mod:`visfm_gtsam.sim.degenerate`):
-
-* ``min_frames``: the paper's resolvability notes (Sec. IV): with varying
-  acceleration a single camera needs 5 frames (6 with accelerometer bias), a
-  stereo or multi-camera rig 3 (4 with bias).  ``None`` picks those numbers.
-  Two frames leave the reduced system singular: the status is still
-  TOO_FEW_FRAMES (the cause), not ILL_CONDITIONED.
-* ``min_points`` = 5 points with >= 2 observations: fewer makes the
-  structure-dependent terms of the reduced system rank-deficient in practice
-  (3-4 points gave 4-27 % velocity error where 100 points give 1-4 %).
+* ``min_frames`` (None: by rig and model): the paper's resolvability notes
+  (Sec. IV): with varying acceleration a single camera needs 5 frames (6 with
+  accelerometer bias), a stereo or multi-camera rig 3 (4 with bias).  A single
+  camera sees its positions only up to one common scale, which the IMU must
+  supply besides v0 and g0 (and b_a), so it needs more frames than a rig whose
+  baseline measures the positions.  On noise-free windows the calibration shows
+  the single-camera counts one frame above the first regular system, the
+  unbiased stereo count at it, and the biased stereo count still nearly
+  singular (``max_cond_biased`` refuses those).  Two frames leave the reduced
+  system singular: the status is still TOO_FEW_FRAMES (the cause), not
+  ILL_CONDITIONED.
+* ``min_points`` = 5 points with >= 2 observations: not a rank limit (a
+  stereo window with fewer points is still solvable) but a floor against
+  solving from a handful of tracks, where the noise of each one enters the
+  solution at full weight; the velocity error shrinks steadily with the point
+  count.
 * ``static_max_rotation_deg`` = 1 deg (single camera): a window whose IMU
   shows neither rotation above this nor acceleration variation (below
-  ``min_acc_excitation``) and whose rays show no parallax is ``STATIC``.  The
-  IMU then gives v0 = 0 and g0 (the numbers returned are right), but depths are
-  unobservable: use a static initialisation.  Measured at rest: 0 deg
-  (noise-free), 0.13-0.16 deg with the noise above plus a 0.005 rad/s
-  uncorrected gyro bias; moving windows rotate >= 1.1 deg (3 frames) and
-  >= 2.8 deg (5 frames).  A stereo rig at rest is *solvable* (the baseline
-  triangulates the points, the still image sequence gives v0 = 0, the
-  accelerometer g0; measured |v0| error 0.01 m/s, gravity 0.35 deg) and gets
-  ``OK`` (unbiased model).
-* ``min_acc_excitation`` = 0.1 m/s^2 RMS variation of the frame-to-frame mean
-  linear acceleration, single camera only: below it a single camera cannot see
-  metric scale (constant velocity is the textbook degenerate case: measured
-  1e-14 noise-free, 0.010 and 0.049 m/s^2 with 2e-3 and 1e-2 m/s^2/sqrt(Hz)
-  accelerometer noise, so the former 0.05 let noisy constant-velocity windows
-  through); good windows measured >= 0.77 (walking), >= 0.82 (planar).  The
-  former 0.25 refused real EuRoC V1_01 2.1 s windows at 0.19-0.25 m/s^2 whose
-  refined velocity agreed with the VIO to 0.02-0.05 m/s (T = 7-9.5 s); among
-  accepted windows the refined velocity error does not depend on this measure
-  (Spearman rho -0.03 over 43 windows), so the gate is only a degeneracy test.
-  How well a window determines the state is LM's marginal covariance
+  ``min_acc_excitation``) and whose rays show no parallax (below
+  ``min_parallax_deg``) is ``STATIC``.  The IMU then gives v0 = 0 and g0 (the
+  numbers returned are right), but a camera that does not move cannot
+  triangulate, so depths are unobservable: use a static initialisation.  The
+  threshold sits between what the gyroscope integrates at rest (its noise and
+  an uncorrected bias) and what the slowest moving windows rotate.  A stereo
+  rig at rest is *solvable* (the baseline triangulates the points, the still
+  image sequence gives v0 = 0, the accelerometer g0) and gets ``OK``
+  (unbiased model).
+* ``min_acc_excitation`` = 0.1 m/s^2 RMS variation of the mean linear
+  acceleration between consecutive frames, single camera only: a single
+  camera's translation is known up to scale, and the metric scale comes from
+  the variation of the acceleration the IMU measures; at constant velocity
+  (the textbook degenerate case) there is none, and what the measure then
+  shows is accelerometer noise.  The threshold sits above constant-velocity
+  windows with a noisier accelerometer than the paper's and below walking,
+  planar and real EuRoC V1_01 windows.  Among accepted windows the measure
+  does not predict accuracy (planar single-camera windows pass it with large
+  velocity errors): the gate is only a degeneracy test.  How well a window
+  determines the state is LM's marginal covariance
   (``InitOutcome.tilt_std_deg`` / ``velocity_std``), not this number.  A rig
-  with a baseline measures scale directly, so the gate does not apply to it:
-  a stereo rig at constant velocity is solvable (measured 2.6 % median
-  velocity error, like general motion).
+  with a baseline measures scale directly, so the gate does not apply to it: a
+  stereo rig at constant velocity is solvable.
 * ``min_rotation_deg`` = 5 deg (biased model only): without rotation the
-  accelerometer bias is inseparable from gravity (Sec. III, B_i = t^2/2 I).
-  Planar motion without rotation, static and constant-velocity scenes measure
-  0 deg; below ~5 deg every noisy biased window measured had > 10 deg gravity
-  error.
+  accelerometer bias is inseparable from gravity (Sec. III, B_i = t^2/2 I):
+  both are then constant in the body frame, and only a change of orientation
+  turns gravity against the bias.  Scenes without rotation (planar, static,
+  constant velocity) measure practically zero; biased windows just under the
+  threshold still have large gravity errors.
 * ``min_rotation_axes_deg`` = 1 deg (biased model without the gravity
   constraint): rotation about a second axis is then required (Property 15 of
-  Martinelli's IJCV paper, quoted in Sec. III).
-* ``min_parallax_deg`` = 0.5 deg median (over points) of the largest angle
-  between two rays of a point: below it depths are unobservable at 0.1-0.3 deg
-  tracking noise.  Measured: mono at rest 0.10-0.12 deg, mono pure rotation
-  0.11-0.16 deg (only the 5 cm lever arm translates the camera); good mono
-  windows >= 0.43 deg at 5 frames (>= 1.07 median), stereo >= 1.45; stereo at
-  rest or rotating in place 0.61-0.82 (the baseline).
-* ``max_cond`` = 5e3 on the Jacobi-scaled reduced normal matrix of the unbiased
-  (6x6) model: good windows measured 40-70 (stereo) and 60-1.4e3 (mono, up to
-  2 s windows); all points on one bearing of the reference camera (a line of
-  points) measured 2e2-7e4 (mono) and 2e2-1.3e4 (stereo), so the gate flags
-  most such windows.  ``max_cond_biased`` = 1e7 for the 9x9 biased model, whose
-  good windows already measure 1e3-3e6 (bias and gravity are nearly parallel
-  over short windows): there the condition number does not separate good from
-  bad and ``max_acc_bias`` does the work.
-* ``max_acc_bias`` = 1 m/s^2 (biased model): no calibrated MEMS accelerometer is
-  that far off (consumer parts specify 0.2-0.8 m/s^2 zero-g offset); a larger
-  estimate is the bias absorbing gravity because the window does not separate
-  them.  Measured on noisy 5-7 frame windows: |b_a| error 5-19 m/s^2 where the
-  gravity error was 10-175 deg, < 0.7 m/s^2 where it was < 4 deg.
-* ``min_cheirality`` = 0.95 share of positive depths (the paper saw none
-  negative; noisy mono windows measured >= 0.957 at 1 px).
+  Martinelli's IJCV paper, quoted in Sec. III).  About a single axis the bias
+  and gravity components along that axis stay constant in the body frame;
+  only the constraint |g0| = gamma would fix them.
+* ``min_parallax_deg`` = 0.5 deg: median over points of twice the largest
+  angle between a ray and the point's mean ray.  Depth comes from
+  triangulation; when a point's rays are nearly parallel their angle is
+  comparable to the tracking noise and the depth is unobservable.  A single
+  camera at rest or rotating in place sees only the parallax of its lever arm
+  and stays below the threshold; a stereo baseline alone (at rest, rotating in
+  place) clears it, as do moving windows.
+* ``max_cond`` = 5e3 on the 2-norm condition number of the Jacobi-scaled
+  reduced normal matrix of the unbiased (6x6) model: a large one means a
+  direction of (v0, g0) the window barely constrains.  Good stereo and mono
+  windows (also of 1-2 s), planar scenes and real V1_01 windows stay well
+  below; all points on one ray of the reference camera (a line of points), the
+  structure degeneracy, exceeds it in most single-camera and many stereo
+  windows.  ``max_cond_biased`` = 1e7 for the 9x9 biased model, whose good
+  windows already have large condition numbers (bias and gravity columns are
+  nearly parallel over short windows): there the condition number does not
+  separate good from bad, the threshold only refuses nearly singular systems
+  and ``max_acc_bias`` does the work.
+* ``max_acc_bias`` = 1 m/s^2 (biased model): no calibrated MEMS accelerometer
+  is that far off; a larger estimate is the bias absorbing gravity because the
+  window does not separate them.  Biased windows above it are the ones with
+  large gravity errors, those below it have small ones.
+* ``min_cheirality`` = 0.95 share of positive depths: points behind the
+  camera mean a wrong model or wrong data (a mirrored image, wrong matches),
+  not noise; noisy synthetic windows stay above it.
 * ``max_gravity_deviation`` = 0.1: relative deviation of the unconstrained
   |g0| from the expected magnitude; a larger one means the model does not fit
   (bad calibration, time offset, bias, outliers, weak geometry), even if the
-  constrained solve hides it.  Good stereo windows measured <= 0.01 (0.3 px)
-  and <= 0.05 (1 px), mono 1 s windows <= 0.003; 5-frame mono windows reach
-  0.12-0.22, and those are the ones with 20-110 % velocity error.  Broken
-  inputs on a good stereo window measured: 30 ms camera-IMU time offset
-  0.16-0.20, accelerometer scale 1.3 0.23, gyro sign flipped 0.23-0.27 -- all
-  passed the former 0.25 with 0.2-1.4 m/s velocity error.
+  constrained solve hides it.  Good stereo windows and 1 s single-camera
+  windows stay below it; short single-camera windows spread up to and beyond
+  it, and those beyond it have the larger velocity errors on the median.
+  Broken inputs on a good stereo window: an accelerometer scale error is
+  caught, a camera-IMU time offset mostly, a flipped gyroscope sign only in
+  part (the other windows come back ``OK`` with large velocity errors).
 
-Single camera, honestly: over 0.46 s at 0.3 px a single camera's scale is
-noise-limited even when every gate passes (measured median velocity error
-23 % walking, 74 % planar); with 1-2 s windows it is 2-10 %.  Use longer
-windows for a single camera; a stereo rig gives 1-4 % at 0.46 s.
+Single camera, honestly: over a 5-frame window (every 3rd frame at 30 Hz) at
+0.3 px a single camera's scale is noise-limited even when every gate passes;
+measured median velocity errors, printed by ``scripts/gate_calibration.py``
+(30 windows each, seed 0): 20 % walking, 77 % planar; 10 % over 1 s and 6 %
+over 2 s; a stereo rig 2.4 % over the same 5 frames.  Use longer windows for a
+single camera.
 """
 
 from __future__ import annotations

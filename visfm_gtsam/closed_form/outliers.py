@@ -100,7 +100,7 @@ class OutlierConfig:
     ransac_trials: 0 = no RANSAC; otherwise the most hypotheses tried (fewer
       when the adaptive 99 % confidence bound is reached).
     ransac_sample_tracks: whole tracks per RANSAC sample.
-    ransac_threshold_px: inlier threshold of the RANSAC scoring, px.
+    consensus_threshold_px: inlier threshold of the RANSAC scoring, px.
     seed: seed of the RANSAC sampler (the stage is deterministic).
     """
 
@@ -112,7 +112,7 @@ class OutlierConfig:
     max_outlier_fraction: float = 0.5
     ransac_trials: int = 0
     ransac_sample_tracks: int = 8
-    ransac_threshold_px: float = 3.0
+    consensus_threshold_px: float = 3.0
     seed: int = 0
 
     def __post_init__(self):
@@ -126,7 +126,7 @@ class OutlierConfig:
                     raise InputError(name, f"an integer >= {lo}", describe(v))
                 object.__setattr__(self, f.name, int(v))
                 continue
-            x = finite_scalar(name, v, positive=f.name in ("n_sigma", "focal_px", "ransac_threshold_px"),
+            x = finite_scalar(name, v, positive=f.name in ("n_sigma", "focal_px", "consensus_threshold_px"),
                               nonneg=True)
             if f.name.endswith("_fraction") and x > 1.0:
                 raise InputError(name, "a fraction in [0, 1]", repr(x))
@@ -394,7 +394,7 @@ def _ransac(solver, window: Window, sc: _Scorer, kin, cfg: OutlierConfig, acc_bi
         hyp = solver.solve(sub, acc_bias=acc_bias, gravity=gamma, kinematics=kin, gates=NO_GATES)
         if not _finite(hyp):
             continue
-        _, inl, _ = sc.classify(_z(hyp), all_obs, cfg, thr=cfg.ransac_threshold_px)
+        _, inl, _ = sc.classify(_z(hyp), all_obs, cfg, thr=cfg.consensus_threshold_px)
         score = int(inl.sum())
         if score > best_score:
             best, best_score = inl, score

@@ -18,8 +18,8 @@
    true bias at every sample; "none" feeds the raw IMU.  The corrected IMU
    feeds the tracker (gyro prediction), the solvers, the refiner and the VIO.
 3. Front end: :class:`visfm_gtsam.frontend.FeatureTracker` (at most
-   ``frontend.max_tracks`` = 200 tracks per frame) over every frame; a second
-   tracker with RANSAC switched off (threshold 1e6 px) runs on the same images
+   ``frontend.tracker.max_tracks`` = 200 tracks per frame) over every frame; a second
+   tracker with RANSAC switched off (``FrontendConfig.ransac`` false) runs on the same images
    for the "before RANSAC" outlier rate.
 4. Tracker quality against the renderer's exact correspondences
    (:func:`visfm_gtsam.sim.render.cast_pixels`: the world point hit by a
@@ -68,8 +68,10 @@ import numpy as np
 
 from ..closed_form import NO_GATES, solve_o2o, solve_p2o
 from ..errors import ConfigError
+from ..frontend.config import FrontendConfig
 from ..metrics import gravity_error_deg, velocity_error
 from ..sim.motions import MOTIONS
+from ..sim.rendered import EUROC_LIKE_IMU
 from .accuracy import Backend, SolverName, _ensure_warm
 
 __all__ = ["MotionName", "KnownBias", "LossName", "RenderedScene", "RenderedRig", "RenderedImu", "TrackerSettings",
@@ -172,17 +174,17 @@ class RenderedRig:
 
 @dataclass(frozen=True)
 class RenderedImu:
-    """IMU rate (Hz) and error model: densities per sqrt(Hz), initial biases in gtsam sign
-    (measured = true + bias; defaults: :data:`visfm_gtsam.sim.rendered.EUROC_IMU_NOISE`), and the
-    bias known to the estimators (:class:`KnownBias`)."""
+    """IMU rate (Hz) and error model (:class:`~visfm_gtsam.sim.ImuNoise`): densities per sqrt(Hz), initial
+    biases in gtsam sign (measured = true + bias; defaults: :data:`visfm_gtsam.sim.rendered.EUROC_LIKE_IMU`,
+    EuRoC's densities), and the bias known to the estimators (:class:`KnownBias`)."""
 
     rate: float = 800.0
-    gyro_noise_density: float = 1.6968e-4   # rad/s/sqrt(Hz)
-    acc_noise_density: float = 2.0e-3       # m/s^2/sqrt(Hz)
-    gyro_random_walk: float = 1.9393e-5     # rad/s^2/sqrt(Hz)
-    acc_random_walk: float = 3.0e-3         # m/s^3/sqrt(Hz)
-    gyro_bias: tuple[float, float, float] = (-0.002, 0.02, 0.08)  # rad/s
-    acc_bias: tuple[float, float, float] = (-0.02, 0.12, 0.08)    # m/s^2
+    gyro_noise_density: float = EUROC_LIKE_IMU.gyro_noise_density   # rad/s/sqrt(Hz)
+    acc_noise_density: float = EUROC_LIKE_IMU.acc_noise_density     # m/s^2/sqrt(Hz)
+    gyro_random_walk: float = EUROC_LIKE_IMU.gyro_random_walk       # rad/s^2/sqrt(Hz)
+    acc_random_walk: float = EUROC_LIKE_IMU.acc_random_walk         # m/s^3/sqrt(Hz)
+    gyro_bias: tuple[float, float, float] = EUROC_LIKE_IMU.gyro_bias  # rad/s
+    acc_bias: tuple[float, float, float] = EUROC_LIKE_IMU.acc_bias    # m/s^2
     known_bias: KnownBias = KnownBias.INITIAL
 
     def __post_init__(self):
@@ -196,22 +198,26 @@ class RenderedImu:
 
 @dataclass(frozen=True)
 class TrackerSettings:
-    """Front end (:class:`visfm_gtsam.frontend.FrontendConfig`) and its quality measure.
+    """The front end of the experiment and its quality measure.
 
-    max_tracks per frame; ransac_threshold_px; outlier_px: an observation
-    farther than this from its exact correspondence is an outlier;
-    without_ransac: also run a tracker with RANSAC off (the "before" rate).
+    tracker: the front end itself, the :class:`visfm_gtsam.frontend.FrontendConfig` that ``visfm
+    track`` and ``visfm vio`` take (its ``stereo`` follows ``rig.stereo``); outlier_px: an
+    observation farther than this from its exact correspondence is an outlier; without_ransac: also
+    run the same tracker with RANSAC off (``FrontendConfig.ransac`` false: the "before" rate).
     """
 
-    max_tracks: int = 200
-    ransac_threshold_px: float = 1.0
+    tracker: FrontendConfig = field(default_factory=FrontendConfig)
     outlier_px: float = 2.0
     without_ransac: bool = True
 
     def __post_init__(self):
-        _count("frontend.max_tracks", self.max_tracks)
-        _positive("frontend.ransac_threshold_px", self.ransac_threshold_px)
+        if not isinstance(self.tracker, FrontendConfig):
+            raise ConfigError("frontend.tracker", "a FrontendConfig mapping", type(self.tracker).__name__)
         _positive("frontend.outlier_px", self.outlier_px)
+
+    @property
+    def max_tracks(self) -> int:
+        return self.tracker.max_tracks
 
 
 @dataclass(frozen=True)
@@ -342,9 +348,9 @@ def _sequence(cfg: RenderedConfig, motion: MotionName):
     from ..sim.rendered import make_sequence
 
     im, sc = cfg.imu, cfg.sequence
-    noise = ImuNoise(gyro_noise_density=im.gyro_noise_density, acc_noise_density=im.acc_noise_density,
-                     gyro_bias=tuple(im.gyro_bias), acc_bias=tuple(im.acc_bias),
-                     gyro_random_walk=im.gyro_random_walk, acc_random_walk=im.acc_random_walk)
+    noise = ImuNoise(gyro_noise_density=im.gyro_noise_density, gyro_random_walk=im.gyro_random_walk,
+                     acc_noise_density=im.acc_noise_density, acc_random_walk=im.acc_random_walk,
+                     gyro_bias=tuple(im.gyro_bias), acc_bias=tuple(im.acc_bias))
     seq_seed, _ = _motion_seeds(cfg.seed, motion)
     return make_sequence(motion=motion.value, duration=sc.duration, fps=cfg.rig.fps, imu_rate=im.rate,
                          rig=_make_rig(cfg.rig), imu_noise=noise, pixel_noise=sc.pixel_noise, seed=seq_seed,
@@ -577,7 +583,7 @@ def _run_vio(cfg: RenderedConfig, seq, imu, frames, starts, residual_bias):
 
 def execute_rendered(task: RenderedTask) -> list[dict]:
     """Rows of one motion: windows x methods (see the module doc)."""
-    from ..frontend import FeatureTracker, FrontendConfig
+    from ..frontend import FeatureTracker
     from ..graph import GraphConfig, RefineConfig, refine
     from ..types import ImuData
     from ..vio.initialise import frames_window
@@ -589,11 +595,10 @@ def execute_rendered(task: RenderedTask) -> list[dict]:
     bg_known, ba_known = _known_bias(cfg, seq)
     imu = ImuData(seq.imu.t, seq.imu.gyro - bg_known, seq.imu.acc - ba_known)
     residual = (seq.gyro_bias[0] - bg_known[0], seq.acc_bias[0] - ba_known[0])
-    fc = FrontendConfig(max_tracks=cfg.frontend.max_tracks, ransac_threshold_px=cfg.frontend.ransac_threshold_px,
-                        stereo=cfg.rig.stereo)
+    fc = replace(cfg.frontend.tracker, stereo=cfg.rig.stereo)
     trackers = [FeatureTracker(seq.rig, fc)]
     if cfg.frontend.without_ransac:
-        trackers.append(FeatureTracker(seq.rig, replace(fc, ransac_threshold_px=1e6)))
+        trackers.append(FeatureTracker(seq.rig, replace(fc, ransac=False)))
     logs = [_TrackLog() for _ in trackers]
     frames = []
     t_render = 0.0

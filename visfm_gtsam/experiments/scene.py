@@ -13,12 +13,12 @@
    written to the results CSV and :func:`realisation_rngs` rebuilds the two
    generators (scene: depths and pixel noise; IMU noise) from it alone.
 
-IMU defaults are the datasheet values of the ADIS16448 used in EuRoC (white
-noise 1.6968e-4 rad/s/sqrt(Hz) and 2.0e-3 m/s^2/sqrt(Hz); random walk
-1.9393e-5 rad/s^2/sqrt(Hz) and 3.0e-3 m/s^3/sqrt(Hz)): a typical MEMS unit of
-the class the paper's calibrated noise models.  A fresh IMU noise sequence
-(white noise and a bias random walk starting at zero) is drawn for every
-realisation over the window span; the constant biases add on top (gtsam sign:
+IMU defaults are the densities and random walks of the ADIS16448 used in EuRoC
+(:data:`visfm_gtsam.imu_noise.EUROC_IMU_NOISE`): a typical MEMS unit of the
+class the paper's calibrated noise models.  A fresh IMU noise sequence (white
+noise and a bias random walk) is drawn for every realisation over the window
+span by :func:`visfm_gtsam.sim.sample_imu`; the biases equal the configured
+ones at the first sample of that span and random-walk from there (gtsam sign:
 ``measured = true + bias``).
 """
 
@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ConfigError
+from ..imu_noise import EUROC_IMU_NOISE
 from ..sim import ImuNoise, SimSequence, SimWindow, make_rig, sample_imu, walking_trajectory
 
 __all__ = ["SequenceConfig", "RigConfig", "ImuConfig", "WindowReference", "build_sequence", "window_ids",
@@ -95,13 +96,14 @@ class RigConfig:
 
 @dataclass(frozen=True)
 class ImuConfig:
-    """IMU rate (Hz) and error model; densities per sqrt(Hz), biases in gtsam sign."""
+    """IMU rate (Hz) and error model (:class:`~visfm_gtsam.sim.ImuNoise`): densities and random walks per
+    sqrt(Hz), defaults :data:`visfm_gtsam.imu_noise.EUROC_IMU_NOISE`; biases in gtsam sign."""
 
     rate: float = 800.0
-    gyro_noise_density: float = 1.6968e-4   # rad/s/sqrt(Hz)
-    acc_noise_density: float = 2.0e-3       # m/s^2/sqrt(Hz)
-    gyro_random_walk: float = 1.9393e-5     # rad/s^2/sqrt(Hz)
-    acc_random_walk: float = 3.0e-3         # m/s^3/sqrt(Hz)
+    gyro_noise_density: float = EUROC_IMU_NOISE.gyro_noise_density   # rad/s/sqrt(Hz)
+    acc_noise_density: float = EUROC_IMU_NOISE.acc_noise_density     # m/s^2/sqrt(Hz)
+    gyro_random_walk: float = EUROC_IMU_NOISE.gyro_random_walk       # rad/s^2/sqrt(Hz)
+    acc_random_walk: float = EUROC_IMU_NOISE.acc_random_walk         # m/s^3/sqrt(Hz)
     acc_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)   # m/s^2
     gyro_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s
 
@@ -115,11 +117,14 @@ class ImuConfig:
 
     @property
     def noise(self) -> ImuNoise:
-        return ImuNoise(self.gyro_noise_density, self.acc_noise_density, self.gyro_bias, self.acc_bias,
-                        self.gyro_random_walk, self.acc_random_walk)
+        """The full error model: white noise, bias random walks and the initial biases."""
+        return ImuNoise(gyro_noise_density=self.gyro_noise_density, gyro_random_walk=self.gyro_random_walk,
+                        acc_noise_density=self.acc_noise_density, acc_random_walk=self.acc_random_walk,
+                        gyro_bias=self.gyro_bias, acc_bias=self.acc_bias)
 
     @property
     def biases_only(self) -> ImuNoise:
+        """Noise-free, with the constant biases (the shared sequence; noise is drawn per realisation)."""
         return ImuNoise(gyro_bias=self.gyro_bias, acc_bias=self.acc_bias)
 
 

@@ -66,7 +66,8 @@ class FrontendConfig:
 
     Outliers: ``ransac_threshold_px`` on the epipolar distance of the
     rotation-compensated 2-point model, ``ransac_iterations`` hypotheses,
-    ``ransac_seed`` for its generator (results are reproducible).
+    ``ransac_seed`` for its generator (results are reproducible);
+    ``ransac=False`` switches the stage off (every tracked match is kept).
 
     Stereo / rig (cameras 1..C-1): each new camera-0 track is matched into the
     other cameras by KLT seeded at ``stereo_depth_m`` along the ray, and
@@ -101,6 +102,7 @@ class FrontendConfig:
     ecc_patch: int = 21
     ecc_iterations: int = 30
     ecc_min_correlation: float = 0.8
+    ransac: bool = True
     ransac_threshold_px: float = 1.0
     ransac_iterations: int = 100
     ransac_seed: int = 0
@@ -145,6 +147,6 @@ class FrontendConfig:
         _check_float("stereo_lr_px", self.stereo_lr_px, 0.0)
         _check_int("uint16_bits", self.uint16_bits, 8, 16)
         _check_float("max_ray_angle_deg", self.max_ray_angle_deg, 0.0, hi=89.0)
-        for name in ("stereo", "equalize"):
+        for name in ("ransac", "stereo", "equalize"):
             if not isinstance(getattr(self, name), bool):
                 raise InputError(f"frontend.{name}", "a bool", repr(getattr(self, name)))

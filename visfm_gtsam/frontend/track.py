@@ -8,7 +8,8 @@ KLT: ``cv2.calcOpticalFlowPyrLK`` forward from the guess
 (``OPTFLOW_USE_INITIAL_FLOW``), then backward from the result seeded at the
 previous pixels (two pyramid levels: the backward flow from that seed is
 tiny; saves ~0.6 ms per call at 752x480); a track is kept when both succeed, it stays inside the image
-and the forward-backward error is below ``fb_threshold_px``.
+and the forward-backward error (distance of the backward result from the start pixel, float64) is at
+most ``fb_threshold_px``.
 
 ECC: per point, ``cv2.findTransformECC`` with a translation model aligns a
 ``ecc_patch`` template around the previous pixel with a larger window around
@@ -66,7 +67,9 @@ def klt_track(img0, img1, uv0: np.ndarray, guess: np.ndarray, config: FrontendCo
         q0b, st_b, _ = cv2.calcOpticalFlowPyrLK(img1, img0, q1, q0.copy(), winSize=win,
                                                 maxLevel=min(1, config.klt_levels), criteria=crit,
                                                 flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-        err = np.linalg.norm(q0b.reshape(-1, 2) - q0.reshape(-1, 2), axis=1)
+        # in float64 from the caller's pixels: a float32 norm compared with the threshold rounds
+        # both, and accepted errors up to one float32 ulp above fb_threshold_px
+        err = np.linalg.norm(q0b.reshape(-1, 2).astype(np.float64) - uv0[idx], axis=1)
         bad = ~st_b.reshape(-1).astype(bool) | ~(err <= config.fb_threshold_px)
         fb_fail[idx[bad]] = True
         ok[idx[bad]] = False

@@ -84,23 +84,17 @@ class FrontendStats:
 
 def to_gray(image, name: str, uint16_bits: int = 16) -> np.ndarray:
     """An 8-bit grayscale view of ``image``: (h, w), (h, w, 1), BGR (h, w, 3) or BGRA (h, w, 4);
-    uint8 as is, uint16 shifted right by ``uint16_bits - 8``."""
-    if not isinstance(image, np.ndarray):
-        raise InputError(name, "a numpy image array", describe(image))
-    if image.dtype not in (np.uint8, np.uint16):
-        raise InputError(name, "a uint8 or uint16 image", f"dtype {image.dtype}")
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[:, :, 0]
-    if image.ndim == 3 and image.shape[2] in (3, 4):
-        code = cv2.COLOR_BGR2GRAY if image.shape[2] == 3 else cv2.COLOR_BGRA2GRAY
-        image = cv2.cvtColor(np.ascontiguousarray(image), code)
-    if image.ndim != 2:
-        raise InputError(name, "an image of shape (h, w), (h, w, 1), (h, w, 3) or (h, w, 4)",
-                         f"shape {image.shape}")
-    if image.dtype == np.uint16:
-        shift = uint16_bits - 8
-        image = (np.minimum(image >> shift, 255) if shift else np.minimum(image, 255)).astype(np.uint8)
-    return np.ascontiguousarray(image)
+    uint8 as is, uint16 shifted right by ``uint16_bits - 8`` (:func:`visfm_gtsam.io.images.gray_image`)."""
+    from ..io.images import gray_image
+
+    order = None
+    if isinstance(image, np.ndarray):
+        if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3, 4)):
+            raise InputError(name, "an image of shape (h, w), (h, w, 1), (h, w, 3) or (h, w, 4)",
+                             f"shape {image.shape}")
+        if image.ndim == 3 and image.shape[2] > 1:
+            order = "bgr" if image.shape[2] == 3 else "bgra"
+    return gray_image(image, order, uint16_bits, name=name)
 
 
 class FeatureTracker:
@@ -279,7 +273,7 @@ class FeatureTracker:
         self._counts["lost_track"] += int((~ok & ~fb_fail).sum())
         t1 = time.perf_counter()
         self._time["track"] += t1 - t0
-        idx = np.flatnonzero(ok)
+        idx = np.flatnonzero(ok) if cfg.ransac else np.zeros(0, int)
         if idx.size:
             xy0 = undistort_pixels(cam0, uv0[idx])
             xy1 = undistort_pixels(cam0, uv1[idx])

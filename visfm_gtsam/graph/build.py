@@ -52,32 +52,12 @@ from gtsam.symbol_shorthand import B, L, V, X
 from .._checks import check_bool, check_int, describe, finite_scalar, float_array, int_array
 from ..errors import InputError
 from ..kinematics import ImuKinematics
+from ..imu_noise import ImuNoiseModel
 from ..lie import so3_exp
 from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, ImuData, Window
 
 __all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
-           "preintegrate", "make_preintegration_params", "check_bool", "check_landmark_ids"]
-
-
-@dataclass(frozen=True)
-class ImuNoiseModel:
-    """Continuous-time IMU noise (defaults: the EuRoC ADIS16448 calibration).
-
-    Densities in rad/s/sqrt(Hz) and m/s^2/sqrt(Hz); random walks in
-    rad/s^2/sqrt(Hz) and m/s^3/sqrt(Hz); ``integration_sigma`` (m/s^2/sqrt(Hz))
-    is gtsam's integration uncertainty.
-    """
-
-    gyro_noise_density: float = 1.6968e-4
-    acc_noise_density: float = 2.0e-3
-    gyro_random_walk: float = 1.9393e-5
-    acc_random_walk: float = 3.0e-3
-    integration_sigma: float = 1e-4
-
-    def __post_init__(self):
-        for name in ("gyro_noise_density", "acc_noise_density", "gyro_random_walk", "acc_random_walk",
-                     "integration_sigma"):
-            finite_scalar(f"imu_noise.{name}", getattr(self, name), positive=True)
+           "preintegrate", "make_preintegration_params", "check_noise_usable", "check_bool", "check_landmark_ids"]
 
 
 @dataclass(frozen=True)
@@ -112,8 +92,7 @@ class GraphConfig:
             finite_scalar(f"graph.{name}", getattr(self, name), positive=True)
         finite_scalar("graph.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
         check_int("graph.min_track_length", self.min_track_length, minimum=2)
-        if not isinstance(self.imu, ImuNoiseModel):
-            raise InputError("graph.imu", "an ImuNoiseModel", type(self.imu).__name__)
+        check_noise_usable("graph.imu", self.imu)
         for name in ("estimate_gyro_bias", "estimate_acc_bias"):
             check_bool(f"graph.{name}", getattr(self, name))
         if self.include is not None:
@@ -181,7 +160,18 @@ def projection_noises(rig, pixel_sigma: float, cauchy_k: float | None, default_f
     return out
 
 
+def check_noise_usable(field: str, noise) -> None:
+    """InputError unless ``noise`` is an ImuNoiseModel with every density and random walk positive."""
+    if not isinstance(noise, ImuNoiseModel):
+        raise InputError(field, "an ImuNoiseModel", type(noise).__name__)
+    if not noise.usable:
+        raise InputError(field, "positive noise densities and random walks (an estimator cannot trust an IMU "
+                         "without noise)", noise.describe())
+
+
 def make_preintegration_params(noise: ImuNoiseModel, gravity: float) -> gtsam.PreintegrationCombinedParams:
+    """gtsam's combined preintegration parameters (z up, ``gravity`` m/s^2) with ``noise``'s covariances."""
+    check_noise_usable("imu_noise", noise)
     p = gtsam.PreintegrationCombinedParams.MakeSharedU(gravity)
     I3 = np.eye(3)
     p.setGyroscopeCovariance(noise.gyro_noise_density ** 2 * I3)

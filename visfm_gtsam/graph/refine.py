@@ -45,15 +45,14 @@ class RefineConfig:
     """LM settings; lambda_initial is gtsam's default.
 
     Defaults: relative/absolute error tolerance 1e-6, ``state_tol`` 1e-4, 50 iterations.  The paper's
-    1e-9 (pass it explicitly to reproduce its iteration counts) is not reached in 30 iterations on real
-    windows: with the Cauchy loss gtsam's robust whitening is iteratively reweighted least squares, which
-    converges linearly (error ratio ~0.6-0.7 per iteration on EuRoC V1_01 once lambda has dropped to
-    1e-10 and below) while far landmarks keep creeping along their rays; the initial state has long
-    settled (changes < 1e-5 m/s, < 1e-3 deg per iteration at iteration 30).  Measured (45 windows: V1_01
-    2.1 s, V1_02 mono synthetic, paper-like walking mono/stereo): 1e-9/30 converged on 41 % of V1_01 and
-    80 % of V1_02 windows; these defaults on all of them but one (a landmark that makes the system
-    indeterminate, which :func:`visfm_gtsam.vio.initialise.initialise_window` prunes) with a state
-    within 3e-4 m/s and 5e-3 deg of the 300-iteration optimum, median 5-19 iterations.
+    tolerance, 1e-9, is not the default; pass it explicitly to reproduce its iteration counts
+    (``python scripts/bench_refine.py`` prints LM iterations at 1e-9 and at gtsam's 1e-5 on synthetic
+    stereo windows).  On real windows that tolerance is often not reached within a few dozen iterations:
+    with the Cauchy loss gtsam's robust whitening is iteratively reweighted least squares, which converges
+    linearly once lambda has dropped, while far landmarks keep creeping along their rays long after the
+    initial state has settled.  Hence the looser error tolerances and ``state_tol``, which stop LM once
+    the state the initialisation hands on has stopped moving.  A landmark that makes the system
+    indeterminate is pruned by :func:`visfm_gtsam.vio.initialise.initialise_window`.
 
     state_tol: also declare convergence when one iteration changes v0 by less
     than state_tol m/s, the gravity direction by less than state_tol rad and the

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+from ..imu_noise import ImuNoiseModel
 from ..types import Camera, ImuData, Rig
 from ._common import (as_path, check_imu, check_increasing, data_error, find_file, load_yaml, parse_table,
                       yaml_matrix, yaml_number, yaml_numbers)
@@ -56,30 +57,8 @@ _NOISE_KEYS = (("gyro_noise_density", "gyroscope_noise_density"), ("gyro_random_
                ("acc_random_walk", "accelerometer_random_walk"))
 
 
-@dataclass(frozen=True)
-class ImuNoiseParams:
-    """Continuous-time IMU noise model (the ``imu0/sensor.yaml`` / Kalibr values).
-
-    gyro_noise_density rad/s/sqrt(Hz) (white noise); gyro_random_walk
-    rad/s^2/sqrt(Hz) (bias diffusion); acc_noise_density m/s^2/sqrt(Hz);
-    acc_random_walk m/s^3/sqrt(Hz); rate_hz: nominal sample rate, Hz (None if
-    not given).  The discrete per-sample standard deviation of the white noise
-    at rate f is ``density * sqrt(f)``.
-    """
-
-    gyro_noise_density: float
-    gyro_random_walk: float
-    acc_noise_density: float
-    acc_random_walk: float
-    rate_hz: float | None = None
-
-    def __post_init__(self):
-        from .._checks import finite_scalar
-
-        for name in ("gyro_noise_density", "gyro_random_walk", "acc_noise_density", "acc_random_walk"):
-            object.__setattr__(self, name, finite_scalar(f"imu_noise.{name}", getattr(self, name), nonneg=True))
-        object.__setattr__(self, "rate_hz", finite_scalar("imu_noise.rate_hz", self.rate_hz, positive=True,
-                                                          allow_none=True))
+#: The former name of :class:`visfm_gtsam.imu_noise.ImuNoiseModel` (the one IMU noise type).
+ImuNoiseParams = ImuNoiseModel
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,7 +66,7 @@ class EurocData:
     """Contents of an EuRoC ASL folder.
 
     path: the ``mav0`` folder.  imu: samples, t in s from the first sample.
-    imu_noise: :class:`ImuNoiseParams` of ``imu0/sensor.yaml``.  T_body_imu
+    imu_noise: :class:`ImuNoiseModel` of ``imu0/sensor.yaml`` (source "calibration").  T_body_imu
     (4, 4): ``T_BS`` of imu0.  rig: the cameras present (cam0, cam1, ...) with
     K, OpenCV distortion (k1, k2, p1, p2), width, height and T_imu_cam; None
     when there is no camera folder.  camera_names: ("cam0", "cam1", ...).
@@ -99,7 +78,7 @@ class EurocData:
 
     path: Path
     imu: ImuData
-    imu_noise: ImuNoiseParams
+    imu_noise: ImuNoiseModel
     T_body_imu: np.ndarray
     rig: Rig | None
     camera_names: tuple
@@ -141,7 +120,7 @@ def _check_rigid(path, key: str, T: np.ndarray) -> None:
 
 
 def read_euroc_imu_yaml(path) -> tuple:
-    """``imu0/sensor.yaml`` (or a Kalibr imu yaml) -> (ImuNoiseParams, T_BS (4, 4)).
+    """``imu0/sensor.yaml`` (or a Kalibr imu yaml) -> (ImuNoiseModel, T_BS (4, 4)).
 
     Required keys: gyroscope_noise_density, gyroscope_random_walk,
     accelerometer_noise_density, accelerometer_random_walk.  Optional: rate_hz
@@ -160,7 +139,7 @@ def read_euroc_imu_yaml(path) -> tuple:
     if T is None:
         T = np.eye(4)
     _check_rigid(path, "T_BS", T)
-    return ImuNoiseParams(rate_hz=rate, **vals), T
+    return ImuNoiseModel(rate_hz=rate, source="calibration", path=str(path), **vals), T
 
 
 def read_euroc_camera_yaml(path) -> tuple:

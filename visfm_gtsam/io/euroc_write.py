@@ -35,7 +35,8 @@ import numpy as np
 from .._checks import describe, finite_scalar
 from ..errors import InputError
 from ..types import ImuData, Rig
-from .euroc import GT_COLUMNS, ImuNoiseParams
+from ..imu_noise import ImuNoiseModel
+from .euroc import GT_COLUMNS
 from .groundtruth import GroundTruth
 
 __all__ = ["write_euroc", "DEFAULT_T0_NS"]
@@ -88,7 +89,7 @@ def _camera_yaml(cam, i: int, rate_hz) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _imu_yaml(noise: ImuNoiseParams, rate_hz: float) -> str:
+def _imu_yaml(noise: ImuNoiseModel, rate_hz: float) -> str:
     return "\n".join([
         "%YAML:1.0", "#Default imu sensor yaml file", "sensor_type: imu",
         "comment: imu0 written by visfm_gtsam.io.euroc_write", "", "# Sensor extrinsics wrt. the body-frame.",
@@ -125,7 +126,7 @@ def _check_image(img, cam, where: str) -> np.ndarray:
 
 
 def write_euroc(folder, *, imu: ImuData, rig: Rig, frames: Iterable | None = None,
-                imu_noise: ImuNoiseParams | None = None, ground_truth: GroundTruth | None = None,
+                imu_noise: ImuNoiseModel | None = None, ground_truth: GroundTruth | None = None,
                 camera_rate_hz: float | None = None, imu_rate_hz: float | None = None,
                 t0_ns: int = DEFAULT_T0_NS, overwrite: bool = False, png_compression: int = 1) -> Path:
     """Write an EuRoC ASL dataset under ``folder`` (``folder/mav0/...``); returns ``folder``.
@@ -135,7 +136,7 @@ def write_euroc(folder, *, imu: ImuData, rig: Rig, frames: Iterable | None = Non
     (radtan: 4 or 5 coefficients; equidistant: 4), row_time.  frames: iterable of
     ``(t, images)`` with t s (same clock as imu; strictly increasing) and images one
     (height, width) uint8 array per camera, consumed lazily; None: no images nor
-    data.csv.  imu_noise: :class:`ImuNoiseParams` (default all zero).  ground_truth:
+    data.csv.  imu_noise: :class:`ImuNoiseModel` (default all zero).  ground_truth:
     :class:`GroundTruth` (t s, same clock) written to state_groundtruth_estimate0.
     camera_rate_hz, imu_rate_hz: the yaml rate_hz (imu default: 1 / median interval).
     overwrite: replace an existing ``folder/mav0``.  png_compression: 0-9 (zlib level).
@@ -147,9 +148,10 @@ def write_euroc(folder, *, imu: ImuData, rig: Rig, frames: Iterable | None = Non
         raise InputError("imu", "an ImuData", describe(imu))
     rig = _check_rig(rig)
     if imu_noise is None:
-        imu_noise = ImuNoiseParams(0.0, 0.0, 0.0, 0.0)
-    if not isinstance(imu_noise, ImuNoiseParams):
-        raise InputError("imu_noise", "an ImuNoiseParams", describe(imu_noise))
+        imu_noise = ImuNoiseModel(gyro_noise_density=0.0, gyro_random_walk=0.0, acc_noise_density=0.0,
+                                  acc_random_walk=0.0)
+    if not isinstance(imu_noise, ImuNoiseModel):
+        raise InputError("imu_noise", "an ImuNoiseModel", describe(imu_noise))
     if ground_truth is not None and not isinstance(ground_truth, GroundTruth):
         raise InputError("ground_truth", "a GroundTruth or None", describe(ground_truth))
     if isinstance(t0_ns, bool) or not isinstance(t0_ns, (int, np.integer)) or t0_ns < 0:

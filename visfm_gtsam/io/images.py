@@ -1,12 +1,21 @@
-"""Lazy image source for EuRoC ASL folders (``mav0/camN/data.csv`` + ``camN/data/*.png``).
+"""Image conversion for every image source, and the lazy image source of EuRoC ASL folders.
+
+:func:`gray_image` is the one grayscale conversion of the package: ROS bags
+(each message's encoding gives its channel order), ASL folders (files decode
+as BGR) and the front end (:func:`visfm_gtsam.frontend.to_gray`) all go
+through it, with the significant bits of 16-bit data from
+``FrontendConfig.uint16_bits``.
+
+:class:`EurocImages` (``mav0/camN/data.csv`` + ``camN/data/*.png``):
 
 1. Each camera's ``data.csv`` (timestamp [ns], filename) lists its images.
 2. Frames are the camera-0 timestamps for which every selected camera has an
    image within ``tolerance_ns`` (EuRoC's cameras are hardware-synchronised,
    so the timestamps agree exactly).
-3. Images are decoded one frame at a time with ``cv2.imread`` as grayscale,
-   keeping 16-bit depth (``IMREAD_GRAYSCALE | IMREAD_ANYDEPTH``): colour files
-   come back grayscale, uint16 files as uint16.
+3. Images are decoded one frame at a time with ``cv2.imread`` keeping their
+   depth and colour (``IMREAD_ANYDEPTH | IMREAD_ANYCOLOR``) and turned
+   grayscale by :func:`gray_image` at their native depth: colour files come
+   back grayscale, uint16 files as uint16.
 
 Times are seconds from ``t0_ns`` -- by default the first IMU sample
 (``imu0/data.csv``), the clock of :func:`visfm_gtsam.io.read_euroc`; else the
@@ -20,11 +29,68 @@ from typing import Iterator, Sequence
 
 import numpy as np
 
+from .._checks import describe
 from ..errors import InputError
 from ._common import data_error, find_file, parse_table
 from .euroc import _camera_folders, resolve_mav0
 
-__all__ = ["EurocImages"]
+__all__ = ["EurocImages", "gray_image", "check_uint16_bits", "CHANNEL_ORDERS"]
+
+#: channel order of a colour image -> its number of channels (None: a mono image, 1 channel)
+CHANNEL_ORDERS = {"bgr": 3, "rgb": 3, "bgra": 4, "rgba": 4}
+
+
+def check_uint16_bits(uint16_bits) -> int | None:
+    """``uint16_bits`` of :func:`gray_image` checked: None or an int in [8, 16] (InputError otherwise)."""
+    if uint16_bits is None:
+        return None
+    if isinstance(uint16_bits, bool) or not isinstance(uint16_bits, (int, np.integer)) or not 8 <= uint16_bits <= 16:
+        raise InputError("uint16_bits", "None or an integer in [8, 16] (significant bits of 16-bit data)",
+                         repr(uint16_bits))
+    return int(uint16_bits)
+
+
+def gray_image(image, order: str | None = None, uint16_bits: int | None = 16, *, name: str = "image") -> np.ndarray:
+    """A grayscale (h, w) image of ``image``, C-contiguous.
+
+    image: uint8 or uint16 numpy array, (h, w) or (h, w, 1) for ``order=None`` (mono), (h, w, 3)
+    for "bgr" / "rgb", (h, w, 4) for "bgra" / "rgba" (alpha ignored).  uint16_bits: the number of
+    significant bits of 16-bit data (8..16; a 12-bit camera stores 0..4095), or None to keep the
+    native depth.  name: the field named in errors.
+
+    1. Colour -> gray with ``cv2.cvtColor`` in the given order (0.299 R + 0.587 G + 0.114 B), at
+       the native depth.
+    2. uint16 with ``uint16_bits = b``: ``min(value >> (b - 8), 255)`` as uint8 (values above
+       2^b - 1 saturate); uint8 is kept as is.
+
+    InputError (naming ``name``) for a non-array, a dtype other than uint8 / uint16, an empty
+    image or a shape that does not match ``order``; naming ``channel order`` / ``uint16_bits``
+    for an unknown order or bit count.
+    """
+    import cv2
+
+    if order is not None and (not isinstance(order, str) or order not in CHANNEL_ORDERS):
+        raise InputError("channel order", f"None (mono) or one of {sorted(CHANNEL_ORDERS)}", repr(order))
+    uint16_bits = check_uint16_bits(uint16_bits)
+    if not isinstance(image, np.ndarray):
+        raise InputError(name, "a numpy image array", describe(image))
+    if image.dtype not in (np.uint8, np.uint16):
+        raise InputError(name, "a uint8 or uint16 image", f"dtype {image.dtype}")
+    ch = 1 if order is None else CHANNEL_ORDERS[order]
+    ok = (image.ndim == 3 and image.shape[2] == ch) or (ch == 1 and image.ndim == 2)
+    if not ok or image.shape[0] == 0 or image.shape[1] == 0:
+        want = "(h, w) or (h, w, 1)" if ch == 1 else f"(h, w, {ch})"
+        raise InputError(name, f"a non-empty image of shape {want} for channel order {order!r}",
+                         f"shape {image.shape}")
+    if ch == 1:
+        gray = image.reshape(image.shape[:2])
+    else:
+        code = {"bgr": cv2.COLOR_BGR2GRAY, "rgb": cv2.COLOR_RGB2GRAY, "bgra": cv2.COLOR_BGRA2GRAY,
+                "rgba": cv2.COLOR_RGBA2GRAY}[order]
+        gray = cv2.cvtColor(np.ascontiguousarray(image), code)
+    if gray.dtype == np.uint16 and uint16_bits is not None:
+        gray = np.minimum(gray >> (uint16_bits - 8), 255).astype(np.uint8)
+    return np.ascontiguousarray(gray)
 
 
 def _first_imu_ns(mav0: Path) -> int | None:
@@ -44,7 +110,8 @@ class EurocImages:
     tolerance_ns: largest timestamp difference between cameras of one frame.
 
     ``len(src)`` frames; ``src.times`` (F,) s; ``src[i]`` or iteration gives
-    ``(t, [image per camera])``; ``src.frames(start, stop, step)`` iterates a range.
+    ``(t, [image per camera])``, each image (h, w) grayscale at its file's depth (uint8, or
+    uint16 for 16-bit files); ``src.frames(start, stop, step)`` iterates a range.
     """
 
     def __init__(self, folder, cameras: Sequence[str] | None = None, t0_ns: int | None = None,
@@ -110,10 +177,11 @@ class EurocImages:
         i = int(i) % n
         imgs = []
         for p in self.paths(i):
-            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE | cv2.IMREAD_ANYDEPTH)
+            img = cv2.imread(str(p), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
             if img is None:
                 raise data_error(p, "image", "a readable image file", "missing or undecodable")
-            imgs.append(img)
+            order = None if img.ndim == 2 else {3: "bgr", 4: "bgra"}.get(img.shape[2])   # cv2 decodes BGR(A)
+            imgs.append(gray_image(img, order, None, name=str(p)))
         return float(self.times[i]), imgs
 
     def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:

@@ -50,7 +50,7 @@ from .._checks import finite_scalar
 from ..errors import InputError
 from ..types import Camera, Rig
 from ._common import as_path, data_error, find_file, load_yaml, yaml_matrix, yaml_number, yaml_numbers
-from .euroc import ImuNoiseParams
+from ..imu_noise import ImuNoiseModel
 
 __all__ = ["KalibrCameras", "KalibrImu", "read_kalibr_camchain", "write_kalibr_camchain", "read_kalibr_imu",
            "write_kalibr_imu", "CAMERA_MODELS_KALIBR", "DISTORTION_MODELS_KALIBR"]
@@ -91,7 +91,7 @@ class KalibrCameras:
 class KalibrImu:
     """Contents of a Kalibr ``imu.yaml``: noise model, topic (None if absent) and the file."""
 
-    noise: ImuNoiseParams
+    noise: ImuNoiseModel
     topic: str | None
     path: Path
 
@@ -273,7 +273,8 @@ def read_kalibr_imu(path) -> KalibrImu:
         if vals[name] < 0:
             raise data_error(path, prefix + key, "a non-negative noise parameter", repr(vals[name]))
     topic = _topic(path, prefix + "rostopic", block)
-    return KalibrImu(noise=ImuNoiseParams(rate_hz=rate, **vals), topic=topic, path=path)
+    return KalibrImu(noise=ImuNoiseModel(rate_hz=rate, source="calibration", path=str(path), **vals), topic=topic,
+                     path=path)
 
 
 def write_kalibr_camchain(path, rig: Rig, *, topics=None, timeshift=None) -> Path:
@@ -335,7 +336,7 @@ def write_kalibr_camchain(path, rig: Rig, *, topics=None, timeshift=None) -> Pat
     return path
 
 
-def write_kalibr_imu(path, noise: ImuNoiseParams, *, topic: str = "/imu0") -> Path:
+def write_kalibr_imu(path, noise: ImuNoiseModel, *, topic: str = "/imu0") -> Path:
     """Write a Kalibr ``imu.yaml`` (``imu0`` block: noise densities, random walks, update_rate, rostopic)."""
     import yaml
 
@@ -343,8 +344,8 @@ def write_kalibr_imu(path, noise: ImuNoiseParams, *, topic: str = "/imu0") -> Pa
     from ._common import as_path
 
     path = as_path(path)
-    if not isinstance(noise, ImuNoiseParams):
-        raise InputError("noise", "an ImuNoiseParams", describe(noise))
+    if not isinstance(noise, ImuNoiseModel):
+        raise InputError("noise", "an ImuNoiseModel", describe(noise))
     block = {"accelerometer_noise_density": float(noise.acc_noise_density),
              "accelerometer_random_walk": float(noise.acc_random_walk),
              "gyroscope_noise_density": float(noise.gyro_noise_density),

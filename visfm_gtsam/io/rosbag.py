@@ -27,8 +27,10 @@ Messages: ``sensor_msgs/msg/Imu`` (angular_velocity, linear_acceleration),
 
 Times are header stamps (never the bag's receive times), in seconds relative
 to the first IMU stamp; ``t0_abs`` / ``t0_ns`` are that stamp on the bag clock.
-Images come out as grayscale uint8: colour via ``cv2.cvtColor``, 16-bit by
-keeping the high byte (``value >> 8``).
+Each message decodes to its native array (uint8 or uint16 in the message's
+byte order, ``is_bigendian``) and its encoding's channel order; frames come out
+as grayscale uint8 through :func:`visfm_gtsam.io.images.gray_image`, 16-bit
+data with ``uint16_bits`` significant bits (default 16: the high byte).
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ from .._checks import describe, finite_scalar
 from ..errors import InputError, VisfmError
 from ..types import ImuData, Rig
 from ._common import ACC_G_RANGE, ACC_NORM_RANGE, IMU_GAP_FACTOR, as_path, data_error
-from .euroc import ImuNoiseParams
+from ..imu_noise import ImuNoiseModel
+from .images import check_uint16_bits, gray_image
 from .kalibr import KalibrCameras, KalibrImu
 
 __all__ = ["RosbagRecording", "open_rosbag", "write_rosbag", "IMAGE_ENCODINGS", "IMU_TYPE", "IMAGE_TYPE",
@@ -53,9 +56,10 @@ __all__ = ["RosbagRecording", "open_rosbag", "write_rosbag", "IMAGE_ENCODINGS", 
 IMU_TYPE = "sensor_msgs/msg/Imu"
 IMAGE_TYPE = "sensor_msgs/msg/Image"
 COMPRESSED_IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
-#: ``sensor_msgs/Image`` encodings read: name -> (channels, bytes per channel, channel order).
-IMAGE_ENCODINGS = {"mono8": (1, 1, ""), "8uc1": (1, 1, ""), "mono16": (1, 2, ""), "bgr8": (3, 1, "bgr"),
-                   "rgb8": (3, 1, "rgb"), "bgra8": (4, 1, "bgr"), "rgba8": (4, 1, "rgb")}
+#: ``sensor_msgs/Image`` encodings read: name -> (channels, bytes per channel, channel order of
+#: :func:`visfm_gtsam.io.images.gray_image`, None for mono).
+IMAGE_ENCODINGS = {"mono8": (1, 1, None), "8uc1": (1, 1, None), "mono16": (1, 2, None), "bgr8": (3, 1, "bgr"),
+                   "rgb8": (3, 1, "rgb"), "bgra8": (4, 1, "bgra"), "rgba8": (4, 1, "rgba")}
 #: default synchronisation tolerance between cameras, s (plus the spread of the timeshifts,
 #: capped at a quarter of the frame period)
 SYNC_TOL = 1e-3
@@ -117,28 +121,12 @@ def _stamp_ns(msg) -> int:
     return int(s.sec) * 1_000_000_000 + int(s.nanosec)
 
 
-def _gray(img: np.ndarray, order: str, where: str) -> np.ndarray:
-    """uint8/uint16 image with 1, 3 or 4 channels in ``order`` ('bgr' or 'rgb') -> grayscale uint8."""
-    import cv2
+def _decode(msg, msgtype: str, path: Path, where: str) -> tuple:
+    """An Image or CompressedImage message -> (native array, channel order).
 
-    if img.dtype == np.uint16:
-        img = (img >> 8).astype(np.uint8)
-    elif img.dtype != np.uint8:
-        raise InputError(where, "8- or 16-bit pixels", str(img.dtype))
-    if img.ndim == 3 and img.shape[2] == 1:
-        img = img[:, :, 0]
-    if img.ndim == 2:
-        return np.ascontiguousarray(img)
-    ch = img.shape[2]
-    codes = {(3, "bgr"): cv2.COLOR_BGR2GRAY, (3, "rgb"): cv2.COLOR_RGB2GRAY, (4, "bgr"): cv2.COLOR_BGRA2GRAY,
-             (4, "rgb"): cv2.COLOR_RGBA2GRAY}
-    if (ch, order) not in codes:
-        raise InputError(where, "1, 3 or 4 channels", f"{ch}")
-    return cv2.cvtColor(np.ascontiguousarray(img), codes[(ch, order)])
-
-
-def _decode(msg, msgtype: str, path: Path, where: str) -> np.ndarray:
-    """An Image or CompressedImage message -> (H, W) grayscale uint8."""
+    The array is (H, W) or (H, W, C), uint8 or uint16 (native byte order, whatever the message's
+    ``is_bigendian``); the order is the encoding's (None for mono; a CompressedImage decodes as
+    BGR / BGRA), as :func:`visfm_gtsam.io.images.gray_image` takes them."""
     import cv2
 
     if msgtype == COMPRESSED_IMAGE_TYPE:
@@ -150,10 +138,7 @@ def _decode(msg, msgtype: str, path: Path, where: str) -> np.ndarray:
         if img is None:
             raise data_error(path, where, "compressed image data that cv2.imdecode reads",
                              f"undecodable data ({buf.size} bytes, format {msg.format!r})")
-        try:
-            return _gray(img, "bgr", where)
-        except InputError as exc:
-            raise data_error(path, where, exc.expected, exc.actual) from None
+        return img, None if img.ndim == 2 else {3: "bgr", 4: "bgra"}.get(img.shape[2])
     enc = str(msg.encoding).lower()
     if enc not in IMAGE_ENCODINGS:
         raise data_error(path, f"{where}.encoding", f"one of {sorted(IMAGE_ENCODINGS)}", repr(msg.encoding))
@@ -168,7 +153,7 @@ def _decode(msg, msgtype: str, path: Path, where: str) -> np.ndarray:
     if nbytes == 2:
         arr = np.ascontiguousarray(arr).view(">u2" if msg.is_bigendian else "<u2").astype(np.uint16)
     arr = arr.reshape(h, w, ch) if ch > 1 else arr.reshape(h, w)
-    return _gray(arr, order, where)
+    return arr, order
 
 
 def _dedupe(ns: np.ndarray, recv: np.ndarray, order_in_bag: np.ndarray):
@@ -224,7 +209,7 @@ class RosbagRecording:
     format: str
     imu: ImuData
     imu_topic: str
-    imu_noise: ImuNoiseParams | None
+    imu_noise: ImuNoiseModel | None
     imu_duplicates: int
     t0_abs: float
     t0_ns: int
@@ -250,24 +235,28 @@ class RosbagRecording:
         """Time spanned by the IMU, s."""
         return float(self.imu.t[-1] - self.imu.t[0])
 
-    def iter_frames(self, t_start: float | None = None, t_end: float | None = None) -> Iterator[tuple]:
+    def iter_frames(self, t_start: float | None = None, t_end: float | None = None, *,
+                    uint16_bits: int | None = 16) -> Iterator[tuple]:
         """Synchronised frames with ``t_start <= t <= t_end`` (s, same clock as ``imu.t``), in time order.
 
-        Yields ``(t, [image per camera])``: t = :attr:`frame_times` entry, images (H, W) uint8
-        grayscale.  Lazy: the bag is opened on the first ``next`` and each image is decoded when its
+        Yields ``(t, [image per camera])``: t = :attr:`frame_times` entry, images (H, W) grayscale
+        (:func:`visfm_gtsam.io.images.gray_image` in each encoding's channel order): uint8, 16-bit
+        data with ``uint16_bits`` significant bits (``FrontendConfig.uint16_bits``; None keeps them
+        uint16).  Lazy: the bag is opened on the first ``next`` and each image is decoded when its
         message is reached; nothing beyond the current frame is decoded.
         """
         lo = finite_scalar("t_start", t_start, allow_none=True)
         hi = finite_scalar("t_end", t_end, allow_none=True)
+        bits = check_uint16_bits(uint16_bits)
         ft = self.frame_times
         keep = np.ones(ft.shape[0], dtype=bool)
         if lo is not None:
             keep &= ft >= lo
         if hi is not None:
             keep &= ft <= hi
-        return self._generate(np.flatnonzero(keep))
+        return self._generate(np.flatnonzero(keep), bits)
 
-    def _generate(self, sel: np.ndarray) -> Iterator[tuple]:
+    def _generate(self, sel: np.ndarray, uint16_bits: int | None) -> Iterator[tuple]:
         if sel.size == 0:
             return
         n_cam = len(self.rig)
@@ -291,7 +280,11 @@ class RosbagRecording:
                 if k is None or k < next_k or (k in pending and pending[k][c] is not None):
                     continue
                 where = f"topic {conn.topic} at stamp {stamp} ns"
-                img = _decode(msg, conn.msgtype, self.path, where)
+                native, order = _decode(msg, conn.msgtype, self.path, where)
+                try:
+                    img = gray_image(native, order, uint16_bits, name=where)
+                except InputError as exc:
+                    raise data_error(self.path, where, exc.expected, exc.actual) from None
                 cam = self.rig[c]
                 if cam.width is not None and img.shape != (cam.height, cam.width):
                     raise data_error(self.path, where,
@@ -523,10 +516,11 @@ def _image_array(img, encoding: str | None, where: str):
 class _Messages:
     """Serialised Imu / Image / CompressedImage messages of one ROS version."""
 
-    def __init__(self, is2: bool):
+    def __init__(self, is2: bool, big_endian: bool = False):
         from rosbags.typesys import Stores, get_typestore
 
         self.is2 = is2
+        self.big_endian = big_endian
         self.typestore = get_typestore(Stores.ROS2_HUMBLE if is2 else Stores.ROS1_NOETIC)
         self.types = self.typestore.types
         self.serialize = self.typestore.serialize_cdr if is2 else self.typestore.serialize_ros1
@@ -558,12 +552,12 @@ class _Messages:
         hdr = self.header(topic, ns, frame_id)
         ch, nbytes, order = IMAGE_ENCODINGS[enc]
         if fmt is None:
-            data = arr.astype("<u2").view(np.uint8) if nbytes == 2 else arr
+            data = arr.astype(">u2" if self.big_endian else "<u2").view(np.uint8) if nbytes == 2 else arr
             msg = self.types[IMAGE_TYPE](header=hdr, height=arr.shape[0], width=arr.shape[1], encoding=enc,
-                                         is_bigendian=0, step=arr.shape[1] * ch * nbytes,
+                                         is_bigendian=int(self.big_endian), step=arr.shape[1] * ch * nbytes,
                                          data=np.ascontiguousarray(data).reshape(-1))
             return self.serialize(msg, IMAGE_TYPE)
-        if order == "rgb":                                           # cv2.imencode expects BGR(A)
+        if order in ("rgb", "rgba"):                                 # cv2.imencode expects BGR(A)
             arr = cv2.cvtColor(arr, cv2.COLOR_RGB2BGR if ch == 3 else cv2.COLOR_RGBA2BGRA)
         ok, buf = cv2.imencode(_COMPRESSED_FORMATS[fmt], arr)
         if not ok:  # pragma: no cover - validated arrays always encode
@@ -573,7 +567,7 @@ class _Messages:
         return self.serialize(msg, COMPRESSED_IMAGE_TYPE)
 
 
-def _check_write_args(path: Path, version, storage, compressed, encoding, imu_topic):
+def _check_write_args(path: Path, version, storage, compressed, encoding, imu_topic, big_endian):
     """Validate the writer's options -> compressed format (None, "png", "jpeg" or "jpg")."""
     if version not in ("ros1", "ros2"):
         raise InputError("version", "'ros1' or 'ros2'", describe(version))
@@ -591,6 +585,11 @@ def _check_write_args(path: Path, version, storage, compressed, encoding, imu_to
         raise InputError("encoding", f"None or one of {sorted(IMAGE_ENCODINGS)}", describe(encoding))
     if not isinstance(imu_topic, str):
         raise InputError("imu_topic", "a topic name", describe(imu_topic))
+    if not isinstance(big_endian, bool):
+        raise InputError("big_endian", "a bool", describe(big_endian))
+    if big_endian and compressed is not False:
+        raise InputError("big_endian", "False with compressed images (a CompressedImage has no byte order)",
+                         repr(big_endian))
     if compressed is False:
         return None
     if compressed is True:
@@ -603,7 +602,7 @@ def _check_write_args(path: Path, version, storage, compressed, encoding, imu_to
 def write_rosbag(path, *, imu: ImuData, t0_abs: float, frames: Iterable = (), imu_topic: str = "/imu0",
                  image_topics: Sequence[str] | None = None, version: str = "ros1", compressed: bool | str = False,
                  storage: str = "sqlite3", encoding: str | None = None, timeshift: Sequence[float] | None = None,
-                 receive_delay: float = 0.0, frame_id: str = "imu0") -> Path:
+                 receive_delay: float = 0.0, frame_id: str = "imu0", big_endian: bool = False) -> Path:
     """Write IMU samples and camera frames to a new ROS bag; returns its path.
 
     imu: samples, t relative to ``t0_abs`` (s, the bag clock).  frames: iterable of
@@ -617,15 +616,17 @@ def write_rosbag(path, *, imu: ImuData, t0_abs: float, frames: Iterable = (), im
     sensor_msgs/CompressedImage.  timeshift: per camera, s; header stamps are written
     on the camera clock ``t - timeshift`` (Kalibr's t_imu = t_cam + shift), so reading
     back with the same calibration returns t.  receive_delay: added to the bag receive
-    time of every message, s (header stamps are unaffected).  Stamps are rounded to
-    integer ns.  On any error the partial bag is removed.
+    time of every message, s (header stamps are unaffected).  big_endian: sensor_msgs/Image
+    messages with ``is_bigendian = 1`` (16-bit pixels stored most significant byte first; the
+    pixel values are the same); False for compressed images.  Stamps are rounded to integer ns.
+    On any error the partial bag is removed.
     """
     path = as_path(path)
     if not isinstance(imu, ImuData):
         raise InputError("imu", "an ImuData", describe(imu))
     t0_abs = finite_scalar("t0_abs", t0_abs, nonneg=True)
     delay_ns = int(round(finite_scalar("receive_delay", receive_delay, nonneg=True) * 1e9))
-    fmt = _check_write_args(path, version, storage, compressed, encoding, imu_topic)
+    fmt = _check_write_args(path, version, storage, compressed, encoding, imu_topic, big_endian)
     shifts = None if timeshift is None else [finite_scalar(f"timeshift[{i}]", s) for i, s in enumerate(timeshift)]
     t0_sec = int(np.floor(t0_abs))
     t0_ns = t0_sec * 1_000_000_000 + int(round((t0_abs - t0_sec) * 1e9))  # exact: no 1e18-sized float
@@ -634,7 +635,7 @@ def write_rosbag(path, *, imu: ImuData, t0_abs: float, frames: Iterable = (), im
         raise InputError("imu.t", "stamps after the bag clock's zero (t0_abs + t > 0)", f"{imu_ns[0]} ns")
     if not path.parent.is_dir():
         raise InputError("path", "a bag path whose folder exists", f"{str(path)!r} (no folder {str(path.parent)!r})")
-    msgs = _Messages(version == "ros2")
+    msgs = _Messages(version == "ros2", big_endian)
     if msgs.is2:
         from rosbags.rosbag2 import StoragePlugin, Writer
 

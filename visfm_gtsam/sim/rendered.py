@@ -7,9 +7,10 @@
    streams: scene, motion, IMU noise, pixel noise, tracks.
 2. Scene: :func:`.render.make_room_scene`; motion: :func:`.motions.make_motion`
    (or a given :class:`Trajectory`) inside that room.
-3. IMU at ``imu_rate`` from the continuous motion: ``measured = true + bias(t) +
-   white``, biases starting at the given values and random-walking
-   (``rw / sqrt(rate)`` per sample), white noise ``density * sqrt(rate)``.
+3. IMU at ``imu_rate`` from the continuous motion through the simulator's one
+   sampler (:func:`.scene.sample_imu`): ``measured = true + bias(t) + white``,
+   biases starting at the given values and random-walking (``walk / sqrt(rate)``
+   per sample), white noise ``density * sqrt(rate)``.
 4. Frames every ``1 / fps`` s from t = 0 while the last row is read out before
    ``duration``; per frame every camera rendered by :class:`.render.Renderer`
    and written at once (:func:`visfm_gtsam.io.euroc_write.write_euroc`).
@@ -28,30 +29,33 @@ distortion of EuRoC's cam0, cam1 placed by EuRoC's cam0 -> cam1 transform
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from .._checks import describe, finite_scalar, float_array
 from ..errors import InputError
-from ..io.euroc import ImuNoiseParams
+from ..imu_noise import EUROC_IMU_NOISE as _EUROC_DENSITIES
+from ..imu_noise import ImuNoiseModel
 from ..io.euroc_write import DEFAULT_T0_NS, write_euroc
 from ..io.groundtruth import GroundTruth
 from ..lie import rot_to_quat, so3_exp
 from ..types import Camera, ImuData, Rig
 from .motions import MOTIONS, make_motion
 from .render import RenderConfig, Renderer, Scene, cast_pixels, make_room_scene, project_visible
-from .scene import ImuNoise
+from .scene import ImuNoise, sample_imu
 from .trajectory import Trajectory
 
-__all__ = ["EUROC_IMU_NOISE", "euroc_like_rig", "RenderedSequence", "ExactTracks", "make_sequence",
+__all__ = ["EUROC_LIKE_IMU", "EUROC_IMU_NOISE", "euroc_like_rig", "RenderedSequence", "ExactTracks", "make_sequence",
            "render_sequence", "exact_tracks", "load_exact_tracks", "load_sequence", "correspondences"]
 
-EUROC_IMU_NOISE = ImuNoise(gyro_noise_density=1.6968e-4, acc_noise_density=2.0e-3,
-                           gyro_bias=(-0.002, 0.02, 0.08), acc_bias=(-0.02, 0.12, 0.08),
-                           gyro_random_walk=1.9393e-5, acc_random_walk=3.0e-3)
-"""ADIS16448 densities of EuRoC's imu0/sensor.yaml and biases like V1_02's ground truth (gtsam sign)."""
+EUROC_LIKE_IMU = ImuNoise.from_model(_EUROC_DENSITIES, gyro_bias=(-0.002, 0.02, 0.08), acc_bias=(-0.02, 0.12, 0.08))
+"""The rendered sequences' default IMU: the densities of :data:`visfm_gtsam.imu_noise.EUROC_IMU_NOISE`
+(EuRoC's ADIS16448) and initial biases like V1_02's ground truth (gtsam sign), random-walking from there."""
+
+EUROC_IMU_NOISE = EUROC_LIKE_IMU
+"""Former name of :data:`EUROC_LIKE_IMU` (it includes biases, unlike :data:`visfm_gtsam.imu_noise.EUROC_IMU_NOISE`)."""
 
 # EuRoC V1_02 cam0 -> cam1 (inv(T_BS_cam0) @ T_BS_cam1)
 _T_CAM0_CAM1 = np.array([[0.9999972565, -0.0023171357, -0.0003433931, 0.1100741378],
@@ -118,10 +122,9 @@ class RenderedSequence:
         return GroundTruth(t=t, p_w=self.traj.position(t), q_w=rot_to_quat(self.traj.rotation(t)),
                            v_w=self.traj.velocity(t), gyro_bias=self.gyro_bias, acc_bias=self.acc_bias)
 
-    def imu_noise_params(self) -> ImuNoiseParams:
-        n = self.imu_noise
-        return ImuNoiseParams(n.gyro_noise_density, n.gyro_random_walk, n.acc_noise_density, n.acc_random_walk,
-                              rate_hz=self.settings["imu_rate"])
+    def imu_noise_params(self) -> ImuNoiseModel:
+        """The noise model an estimator should assume (:attr:`ImuNoise.model` at the sequence's IMU rate)."""
+        return replace(self.imu_noise.model, rate_hz=self.settings["imu_rate"])
 
     def frames(self, rng: np.random.Generator | None = None):
         """Iterator of (t, (image per camera)) rendered one frame at a time."""
@@ -130,25 +133,8 @@ class RenderedSequence:
             yield float(t), tuple(renderer.render(self.traj, float(t), c, rng=rng).image for c in range(len(self.rig)))
 
 
-def _sample_imu(traj: Trajectory, duration: float, rate: float, noise: ImuNoise, rng: np.random.Generator):
-    n = int(np.floor(duration * rate + 1e-9)) + 1
-    t = np.arange(n) / rate
-    sq = np.sqrt(rate)
-
-    def walk(b0, rw):
-        steps = rng.normal(0.0, rw / sq, (n, 3)) if rw > 0 else np.zeros((n, 3))
-        steps[0] = 0.0
-        return np.asarray(b0, dtype=float) + np.cumsum(steps, axis=0)
-
-    bg = walk(noise.gyro_bias, noise.gyro_random_walk)
-    ba = walk(noise.acc_bias, noise.acc_random_walk)
-    gyro = traj.omega_body(t) + bg + rng.normal(0.0, noise.gyro_noise_density * sq, (n, 3))
-    acc = traj.specific_force(t) + ba + rng.normal(0.0, noise.acc_noise_density * sq, (n, 3))
-    return ImuData(t, gyro, acc), bg, ba
-
-
 def make_sequence(*, motion="walking", duration: float = 2.0, fps: float = 20.0, imu_rate: float = 200.0,
-                  rig: Rig | None = None, imu_noise: ImuNoise = EUROC_IMU_NOISE, pixel_noise: float = 2.0,
+                  rig: Rig | None = None, imu_noise: ImuNoise = EUROC_LIKE_IMU, pixel_noise: float = 2.0,
                   seed: int = 0, room_size=(8.0, 6.0, 3.0), texture="mixed", n_boxes: int = 4,
                   texel_size: float = 0.01, supersample: int = 1, vignetting: float = 0.15) -> RenderedSequence:
     """A deterministic :class:`RenderedSequence` (nothing rendered yet).
@@ -156,7 +142,8 @@ def make_sequence(*, motion="walking", duration: float = 2.0, fps: float = 20.0,
     motion: a name of :data:`visfm_gtsam.sim.motions.MOTIONS` or a :class:`Trajectory`
     (then it must stay inside the room).  duration s; fps Hz; imu_rate Hz.
     rig: default :func:`euroc_like_rig`.  imu_noise: :class:`ImuNoise` (densities,
-    initial biases, random walks).  pixel_noise: grey-level std.  The remaining
+    random walks, initial biases; a plain :class:`ImuNoiseModel`: zero initial
+    biases), sampled by :func:`.scene.sample_imu`.  pixel_noise: grey-level std.  The remaining
     arguments go to :func:`make_room_scene` and :class:`RenderConfig`.
     """
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -166,8 +153,10 @@ def make_sequence(*, motion="walking", duration: float = 2.0, fps: float = 20.0,
     imu_rate = finite_scalar("imu_rate", imu_rate, positive=True)
     if imu_rate < 2 * fps:
         raise InputError("imu_rate", f"at least twice fps ({2 * fps:g} Hz)", repr(imu_rate))
+    if not isinstance(imu_noise, ImuNoiseModel):
+        raise InputError("imu_noise", "an ImuNoise or an ImuNoiseModel", describe(imu_noise))
     if not isinstance(imu_noise, ImuNoise):
-        raise InputError("imu_noise", "an ImuNoise", describe(imu_noise))
+        imu_noise = ImuNoise.from_model(imu_noise)
     rig = euroc_like_rig() if rig is None else rig
     if isinstance(rig, Camera):
         rig = Rig((rig,))
@@ -190,7 +179,7 @@ def make_sequence(*, motion="walking", duration: float = 2.0, fps: float = 20.0,
     if n_frames < 1 or duration - readout < 0:
         raise InputError("duration", f"at least the rolling-shutter readout ({readout:g} s)", repr(duration))
     frame_times = np.arange(n_frames) / fps
-    imu, bg, ba = _sample_imu(traj, duration, imu_rate, imu_noise, r_imu)
+    imu, bg, ba = sample_imu(traj, 0.0, duration, imu_rate, imu_noise, r_imu, return_biases=True)
     config = RenderConfig(supersample=supersample, noise_sigma=pixel_noise, vignetting=vignetting)
     settings = dict(motion=motion_name, duration=duration, fps=fps, imu_rate=imu_rate, pixel_noise=float(pixel_noise),
                     seed=int(seed), room_size=size.tolist(), texture=texture if isinstance(texture, str)
@@ -287,7 +276,7 @@ def correspondences(seq: RenderedSequence, frame_i: int, cam_i: int, uv, frame_j
 
 
 def render_sequence(folder, *, motion="walking", duration: float = 2.0, fps: float = 20.0,
-                    imu_rate: float = 200.0, rig: Rig | None = None, imu_noise: ImuNoise = EUROC_IMU_NOISE,
+                    imu_rate: float = 200.0, rig: Rig | None = None, imu_noise: ImuNoise = EUROC_LIKE_IMU,
                     pixel_noise: float = 2.0, seed: int = 0, tracks: bool = True, overwrite: bool = False,
                     **scene_options) -> Path:
     """Render a sequence and write it as an EuRoC ASL folder with ground truth; returns ``folder``.
@@ -303,7 +292,7 @@ def render_sequence(folder, *, motion="walking", duration: float = 2.0, fps: flo
     root = write_euroc(folder, imu=seq.imu, rig=seq.rig, frames=seq.frames(rng=r_pix),
                        imu_noise=seq.imu_noise_params(), ground_truth=seq.ground_truth(), camera_rate_hz=fps,
                        imu_rate_hz=imu_rate, t0_ns=DEFAULT_T0_NS, overwrite=overwrite)
-    noise = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(imu_noise).items()}
+    noise = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(seq.imu_noise).items()}
     info = dict(seq.settings, default_rig=rig is None, imu_noise=noise, t0_ns=DEFAULT_T0_NS)
     (root / "sequence.json").write_text(json.dumps(info, indent=1) + "\n")
     if tracks:

@@ -1,8 +1,10 @@
 """Synthetic windows reproducing the paper's set-up (Sec. VI-A, VI-B).
 
-* IMU sampled from a continuous trajectory (default 800 Hz), optional white
-  noise (densities, per sqrt(Hz)) and constant biases (gtsam sign:
-  ``measured = true + bias``).
+* IMU sampled from a continuous trajectory (default 800 Hz) through one
+  error model, :class:`ImuNoise`: ``measured = true + bias(t) + white`` (gtsam
+  sign), white noise ``density * sqrt(rate)`` per sample, biases starting at
+  the given values at the first sample and random-walking ``walk / sqrt(rate)``
+  per sample (:func:`sample_imu`, which can return the bias trajectories).
 * Stereo (or mono) VGA rig at 30 Hz, pinhole with optional OpenCV
   radial-tangential distortion and optional rolling shutter (``row_time``).
 * Per window, 100 points back-projected on an even 10 x 10 grid of the
@@ -20,7 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._checks import describe, float_array
 from ..errors import InputError
+from ..imu_noise import ImuNoiseModel
 from ..types import Camera, ImuData, Observations, Rig, Window, observations_from_pixels
 from .trajectory import Trajectory
 
@@ -29,45 +33,107 @@ __all__ = ["ImuNoise", "sample_imu", "make_rig", "WindowTruth", "SimWindow", "Si
            "project_points", "distort"]
 
 
-@dataclass(frozen=True)
-class ImuNoise:
-    """IMU error model. Densities per sqrt(Hz); biases constant, gtsam sign."""
+@dataclass(frozen=True, kw_only=True)
+class ImuNoise(ImuNoiseModel):
+    """The simulator's IMU error model: an :class:`~visfm_gtsam.imu_noise.ImuNoiseModel` plus initial biases.
+
+    Densities and random walks as in :mod:`visfm_gtsam.imu_noise` (per sqrt(Hz));
+    they default to 0, a noise-free simulation.  ``gyro_bias`` (rad/s) and
+    ``acc_bias`` (m/s^2) are the biases at the first sample, gtsam sign
+    (``measured = true + bias``); from there they random-walk with
+    ``gyro_random_walk`` / ``acc_random_walk`` (constant when those are 0).
+    Keyword-only, like :class:`ImuNoiseModel`; ``source`` is "caller".
+    :attr:`model` is the plain noise model an estimator should assume.
+    """
 
     gyro_noise_density: float = 0.0     # rad/s/sqrt(Hz)
-    acc_noise_density: float = 0.0      # m/s^2/sqrt(Hz)
-    gyro_bias: tuple = (0.0, 0.0, 0.0)  # rad/s
-    acc_bias: tuple = (0.0, 0.0, 0.0)   # m/s^2
     gyro_random_walk: float = 0.0       # rad/s^2/sqrt(Hz)
+    acc_noise_density: float = 0.0      # m/s^2/sqrt(Hz)
     acc_random_walk: float = 0.0        # m/s^3/sqrt(Hz)
+    source: str = "caller"
+    gyro_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)  # rad/s at the first sample
+    acc_bias: tuple[float, float, float] = (0.0, 0.0, 0.0)   # m/s^2 at the first sample
+
+    def __post_init__(self):
+        super().__post_init__()
+        for name in ("gyro_bias", "acc_bias"):
+            b = float_array(f"imu.{name}", getattr(self, name), (3,))
+            object.__setattr__(self, name, tuple(float(v) for v in b))
+
+    @classmethod
+    def from_model(cls, model: ImuNoiseModel, *, gyro_bias=(0.0, 0.0, 0.0),
+                   acc_bias=(0.0, 0.0, 0.0)) -> "ImuNoise":
+        """The densities, random walks, integration sigma and rate of ``model``, with these initial biases."""
+        if not isinstance(model, ImuNoiseModel):
+            raise InputError("model", "an ImuNoiseModel", describe(model))
+        return cls(**{n: getattr(model, n) for n in _MODEL_VALUES}, gyro_bias=gyro_bias, acc_bias=acc_bias)
+
+    @property
+    def model(self) -> ImuNoiseModel:
+        """The plain :class:`ImuNoiseModel` (same densities, no biases, source "caller") an estimator should
+        assume for data sampled with this error model."""
+        return ImuNoiseModel(**{n: getattr(self, n) for n in _MODEL_VALUES}, source="caller")
+
+
+_MODEL_VALUES = ("gyro_noise_density", "gyro_random_walk", "acc_noise_density", "acc_random_walk",
+                 "integration_sigma", "rate_hz")
 
 
 def sample_imu(traj: Trajectory, t_start: float, t_end: float, rate: float = 800.0,
-               noise: ImuNoise | None = None, rng: np.random.Generator | None = None) -> ImuData:
-    """IMU readings sampled from the continuous motion on [t_start, t_end]."""
+               noise: ImuNoiseModel | None = None, rng: np.random.Generator | None = None, *,
+               return_biases: bool = False):
+    """IMU readings sampled from the continuous motion on [t_start, t_end] at ``rate`` Hz.
+
+    ``measured = true + bias(t) + white`` (gtsam sign).  noise: an :class:`ImuNoise`
+    (a plain :class:`ImuNoiseModel` means zero initial biases; None: noise-free,
+    no bias).  Per sample the white noise has std ``density * sqrt(rate)``; the
+    biases equal ``noise.gyro_bias`` / ``noise.acc_bias`` at the first sample and
+    then move by a Gaussian increment of std ``walk / sqrt(rate)`` per sample.
+    Draw order from ``rng`` (needed when any density is positive): gyro white
+    noise (K, 3), acc white noise (K, 3), gyro bias increments (K, 3; only with a
+    gyro random walk), acc bias increments (K, 3; only with an acc random walk),
+    the first increment being discarded.
+
+    Returns ImuData, or with ``return_biases`` (ImuData, gyro_bias (K, 3) rad/s,
+    acc_bias (K, 3) m/s^2): the true bias at every sample.
+    """
     if rate <= 0:
         raise InputError("rate", "a positive IMU rate in Hz", repr(rate))
+    if noise is None:
+        noise = ImuNoise()
+    elif not isinstance(noise, ImuNoiseModel):
+        raise InputError("noise", "an ImuNoise, an ImuNoiseModel or None", describe(noise))
+    elif not isinstance(noise, ImuNoise):
+        noise = ImuNoise.from_model(noise)
     n = int(np.floor((t_end - t_start) * rate + 1e-9)) + 1
     t = t_start + np.arange(n) / rate
     if t[-1] < t_end - 1e-12:
         t = np.append(t, t[-1] + 1.0 / rate)
-    gyro = traj.omega_body(t)
-    acc = traj.specific_force(t)
-    noise = noise or ImuNoise()
-    gyro = gyro + np.asarray(noise.gyro_bias, dtype=float)
-    acc = acc + np.asarray(noise.acc_bias, dtype=float)
-    needs_rng = any(v > 0 for v in (noise.gyro_noise_density, noise.acc_noise_density,
-                                    noise.gyro_random_walk, noise.acc_random_walk))
-    if needs_rng:
+    shape = (t.shape[0], 3)
+    gyro_bias = np.broadcast_to(np.asarray(noise.gyro_bias, dtype=float), shape)
+    acc_bias = np.broadcast_to(np.asarray(noise.acc_bias, dtype=float), shape)
+    gyro_white = acc_white = 0.0
+    if not noise.zero:
         if rng is None:
             raise InputError("rng", "a numpy Generator for a noisy IMU", "None")
         sq = np.sqrt(rate)
-        gyro = gyro + rng.normal(0.0, noise.gyro_noise_density * sq, gyro.shape)
-        acc = acc + rng.normal(0.0, noise.acc_noise_density * sq, acc.shape)
+        gyro_white = rng.normal(0.0, noise.gyro_noise_density * sq, shape)
+        acc_white = rng.normal(0.0, noise.acc_noise_density * sq, shape)
         if noise.gyro_random_walk > 0:
-            gyro = gyro + np.cumsum(rng.normal(0.0, noise.gyro_random_walk / sq, gyro.shape), axis=0)
+            gyro_bias = gyro_bias + _walk(rng, noise.gyro_random_walk / sq, shape)
         if noise.acc_random_walk > 0:
-            acc = acc + np.cumsum(rng.normal(0.0, noise.acc_random_walk / sq, acc.shape), axis=0)
-    return ImuData(t, gyro, acc)
+            acc_bias = acc_bias + _walk(rng, noise.acc_random_walk / sq, shape)
+    imu = ImuData(t, traj.omega_body(t) + gyro_bias + gyro_white, traj.specific_force(t) + acc_bias + acc_white)
+    if return_biases:
+        return imu, np.array(gyro_bias), np.array(acc_bias)
+    return imu
+
+
+def _walk(rng: np.random.Generator, step_std: float, shape) -> np.ndarray:
+    """A Gaussian random walk (shape) with increments of std ``step_std``, zero at the first sample."""
+    steps = rng.normal(0.0, step_std, shape)
+    steps[0] = 0.0
+    return np.cumsum(steps, axis=0)
 
 
 def _R_body_cam_forward() -> np.ndarray:

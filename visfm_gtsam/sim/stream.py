@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
+from ..imu_noise import EUROC_IMU_NOISE
 from ..types import Frame, ImuData, Observations, Rig, Window, observations_from_frames
 from .scene import ImuNoise, _pixels_to_obs, add_pixel_noise, make_rig, observe, sample_imu
 from .trajectory import Trajectory, walking_trajectory
@@ -59,11 +60,14 @@ def simulate_stream(rng: np.random.Generator, *, duration: float = 30.0, fps: fl
                     imu_rate: float = 200.0, rig: Rig | None = None, traj: Trajectory | None = None,
                     n_landmarks: int = 4000, max_features: int = 80, max_range: float = 15.0,
                     sigma_px: float = 0.5, imu_noise: ImuNoise | None = None, margin_px: float = 2.0) -> SimStream:
-    """Simulate ``duration`` s of frames at ``fps`` and IMU at ``imu_rate`` (see module doc)."""
+    """Simulate ``duration`` s of frames at ``fps`` and IMU at ``imu_rate`` (see module doc).
+
+    imu_noise: an :class:`.scene.ImuNoise`; None: the densities and random walks of
+    :data:`visfm_gtsam.imu_noise.EUROC_IMU_NOISE`, zero initial biases.
+    """
     rig = make_rig(stereo=True) if rig is None else rig
     traj = walking_trajectory(rng) if traj is None else traj
-    imu_noise = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3, gyro_random_walk=1.9e-5,
-                         acc_random_walk=3e-3) if imu_noise is None else imu_noise
+    imu_noise = ImuNoise.from_model(EUROC_IMU_NOISE) if imu_noise is None else imu_noise
     imu = sample_imu(traj, 0.0, duration + 0.2, imu_rate, imu_noise, rng)
     # landmarks in a corridor around the path, at least 1.5 m from it
     ts = np.linspace(0.0, duration, int(duration * 4) + 1)

@@ -62,7 +62,7 @@ class InitOutcome:
 
     v0, g0 (3,): IMU velocity and gravity in the RCS (IMU frame at window.t0;
     refined frame when LM ran), acc_bias, gyro_bias (gtsam sign), status/reason
-    of the last stage that ran, iterations (LM, 0 without), elapsed (s).
+    of the last stage that ran, iterations (LM, 0 without), elapsed (s), solver ("p2o" | "o2o").
     """
 
     window: Window
@@ -79,6 +79,7 @@ class InitOutcome:
     iterations: int
     elapsed: float
     n_dropped_tracks: int = 0
+    solver: str = "p2o"
 
     @property
     def tilt_std_deg(self) -> float:
@@ -209,4 +210,4 @@ def initialise_window(window: Window, *, solver: str = "p2o", estimate_gyro: boo
                        acc_bias=np.asarray(state[2]), gyro_bias=np.asarray(state[3]), iterations=int(iters),
                        elapsed=time.perf_counter() - t_start,
                        n_dropped_tracks=int(np.unique(window0.obs.point_id).shape[0]
-                                            - np.unique(window.obs.point_id).shape[0]))
+                                            - np.unique(window.obs.point_id).shape[0]), solver=solver)

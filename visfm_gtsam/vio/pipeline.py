@@ -1,113 +1,49 @@
-"""Streaming initialisation policy + VIO: closed form -> LM -> iSAM2.
+"""The VIO pipeline on a stream: initialisation policy, then the smoother.
 
 :class:`VioPipeline` consumes IMU samples and frames in time order:
 
-1. Until initialised, every ``try_every`` frames it looks at the last frames:
-   * static start: if the tracks have not moved over the last ``static_window``
-     s (median displacement below ``static_px``) and the IMU shows no motion
-     beyond vibration (:meth:`VioPipeline._static`), it initialises statically
-     -- gravity from the mean specific force, zero velocity, gyroscope bias from
-     the mean rate -- and the smoother takes over with zero-velocity
-     constraints while the platform stays at rest;
-   * otherwise the closed form on a sliding window of ``window_frames`` frames
-     every ``window_stride`` frames: gyroscope bias by :func:`estimate_gyro_bias`,
-     the p2o (or o2o) solve at that bias with the quality gates, then LM
-     refinement; accepted only when the gates pass and LM converged, else it
-     waits for the next attempt (the reasons are kept).
-2. Once initialised, frames go to :class:`VioSmoother`.
-
-One attempt on one window is :func:`.initialise.initialise_window`.
+1. Until initialised, on every frame:
+   * static start (``init.static_init``): if the tracks have not moved over the last
+     ``static_window`` s (median displacement below ``static_px``) and the IMU shows no motion
+     beyond vibration (:meth:`VioPipeline._static`), it initialises statically -- gravity from the
+     mean specific force, zero velocity, gyroscope bias from the mean rate -- and the smoother takes
+     over with zero-velocity constraints while the platform stays at rest;
+   * otherwise, every ``try_every`` frames, the one initialisation policy
+     (:func:`visfm_gtsam.vio.init_policy.initialise_from`, also ``visfm init``'s) on the frames
+     from the current start frame: time offset, window growth, gates and LM.  Accepted when a
+     window passes with its tilt std under the limit, when the whole growth schedule was solved,
+     or ``stream_max_wait`` s after a window first passed (the best so far, flagged weak); a start
+     refused at every size moves on to the newest frames.
+2. Once initialised, frames -- shifted by the estimated camera-IMU time offset -- go to
+   :class:`VioSmoother`.
 
 ``run_vio`` drives it over recorded data and returns per-frame estimates and a
-report (which policy fired, when, attempts, timings).
+report (which policy fired, when, attempts, the time offset, timings).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .._checks import check_bool, check_int, describe, finite_scalar
-from ..closed_form import QualityGates
+from .._checks import describe
 from ..errors import InputError
 from ..graph.build import gravity_aligned_rotation
-from ..graph.refine import RefineConfig
 from ..states import StateTrajectory
 from ..types import Frame, ImuData, Rig
-from .initialise import INIT_REFINE, InitOutcome, frames_window, initialise_window
+from .config import InitConfig, VioConfig
+from .init_policy import InitDecision, initialise_from
+from .initialise import InitOutcome
 from .interpolate import final_estimate
-from .smoother import FrameEstimate, SmootherConfig, VioSmoother, check_frame
+from .smoother import FrameEstimate, VioSmoother, check_frame
 
 __all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio"]
 
-
-@dataclass(frozen=True)
-class InitPolicyConfig:
-    """When and how to initialise (see module doc).  Units: s, m/s^2, rad/s, px."""
-
-    window_frames: int = 10
-    window_stride: int = 2
-    try_every: int = 2
-    solver: str = "p2o"
-    estimate_gyro_bias: bool = True
-    acc_bias: bool = False
-    gates: QualityGates = field(default_factory=QualityGates)
-    refine: RefineConfig = INIT_REFINE
-    static_init: bool = True
-    static_window: float = 0.5
-    static_acc_std: float = 0.08
-    static_gyro_std: float = 0.01
-    static_px: float = 1.0
-    static_min_tracks: int = 10
-    static_vibration_acc_std: float = 0.3
-    max_attempts: int | None = None
-
-    def __post_init__(self):
-        for name in ("window_frames", "window_stride", "try_every"):
-            v = getattr(self, name)
-            check_int(f"policy.{name}", v, minimum=3 if name == "window_frames" else 1,
-                      expected="a positive integer (window_frames >= 3)")
-        if self.solver not in ("p2o", "o2o"):
-            raise InputError("policy.solver", "'p2o' or 'o2o'", repr(self.solver))
-        check_int("policy.static_min_tracks", self.static_min_tracks, minimum=1)
-        for name in ("static_window", "static_acc_std", "static_gyro_std", "static_px", "static_vibration_acc_std"):
-            finite_scalar(f"policy.{name}", getattr(self, name), positive=True)
-        for name in ("estimate_gyro_bias", "acc_bias", "static_init"):
-            check_bool(f"policy.{name}", getattr(self, name))
-        if not isinstance(self.gates, QualityGates):
-            raise InputError("policy.gates", "a QualityGates", describe(self.gates))
-        if not isinstance(self.refine, RefineConfig):
-            raise InputError("policy.refine", "a RefineConfig", describe(self.refine))
-        m = self.max_attempts
-        check_int("policy.max_attempts", m, minimum=0, allow_none=True)
-
-
-@dataclass(frozen=True)
-class VioConfig:
-    """Initialisation policy, smoother and the gravity magnitude (m/s^2) of a VIO run.
-
-    smoother_tracks: after initialisation the smoother gets at most this many tracks of each
-    frame (the oldest ones -- the smallest point ids of camera 0 --, with every camera's
-    observations of them; None: all).  The closed form uses every track; a front end's 200
-    tracks a frame are more than the smoother needs (on a rendered 20 s stereo flight, 120 tracks
-    cost half the smoother's time at the same ATE: scripts/images_end_to_end.py).
-    """
-
-    policy: InitPolicyConfig = field(default_factory=InitPolicyConfig)
-    smoother: SmootherConfig = field(default_factory=SmootherConfig)
-    gravity: float = 9.81
-    smoother_tracks: int | None = 120
-
-    def __post_init__(self):
-        if not isinstance(self.policy, InitPolicyConfig):
-            raise InputError("policy", "an InitPolicyConfig", describe(self.policy))
-        if not isinstance(self.smoother, SmootherConfig):
-            raise InputError("smoother", "a SmootherConfig", describe(self.smoother))
-        finite_scalar("gravity", self.gravity, positive=True)
-        check_int("smoother_tracks", self.smoother_tracks, minimum=1, allow_none=True)
+#: The former name of the ``init`` section's type.
+InitPolicyConfig = InitConfig
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,9 +52,12 @@ class InitReport:
 
     policy: "static" or "closed_form" (None if it never initialised); t: time of
     the accepted state (s, the data's clock from its start); attempts:
-    closed-form attempts; failures: list of (t, status, reason) of the refused
+    closed-form attempts (windows solved); failures: list of (t, status, reason) of the refused
     attempts; outcome: the accepted :class:`InitOutcome` of a closed-form
-    initialisation (None for a static one); elapsed: s spent initialising.
+    initialisation (None for a static one); elapsed: s spent initialising; decision: the
+    :class:`InitDecision` that accepted it (None for a static start); time_offset: the camera-IMU
+    offset applied to the frames, s (Kalibr's sign, total); time_offset_std (s or None) and
+    time_offset_source ("estimated" | "calibration").
     """
 
     policy: str | None
@@ -127,6 +66,10 @@ class InitReport:
     failures: list
     outcome: InitOutcome | None = None
     elapsed: float = 0.0
+    decision: InitDecision | None = None
+    time_offset: float = 0.0
+    time_offset_std: float | None = None
+    time_offset_source: str = "calibration"
 
     @property
     def window_t0(self) -> float | None:
@@ -137,6 +80,10 @@ class InitReport:
     def refine(self):
         """The accepted window's RefineResult (None for a static start)."""
         return None if self.outcome is None else self.outcome.refine
+
+    @property
+    def warnings(self) -> list[str]:
+        return [] if self.decision is None else self.decision.warnings
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,7 +122,10 @@ class VioRun:
 class VioPipeline:
     """Initialisation policy followed by the smoother, fed in time order."""
 
-    def __init__(self, rig: Rig, imu: ImuData, config: VioConfig = VioConfig()):
+    def __init__(self, rig: Rig, imu: ImuData, config: VioConfig = VioConfig(), *, prior_offset: float = 0.0):
+        """config: the tree, resolved (:meth:`VioConfig.resolved`) by the caller when a calibration
+        states the IMU noise; prior_offset: the camera-IMU offset the frames' times already include
+        (a calibration's ``timeshift_cam_imu``), s."""
         if not isinstance(rig, Rig):
             raise InputError("rig", "a Rig", type(rig).__name__)
         if not isinstance(imu, ImuData):
@@ -191,7 +141,12 @@ class VioPipeline:
         self._attempts = 0
         self._failures: list = []
         self._init_elapsed = 0.0
-        self.init: InitReport = InitReport(None, None, 0, [])
+        self._prior_offset = float(prior_offset)
+        self._shift = 0.0        # applied to every frame once initialised (estimated offset - prior)
+        # until initialised, self._frames starts at the candidate start frame (index 0 of initialise_from)
+        self._memo: dict = {}    # windows already solved from the candidate start
+        self._weak_since = None  # when a window from the candidate start first passed (s)
+        self.init: InitReport = InitReport(None, None, 0, [], time_offset=self._prior_offset)
         self._last_t = -np.inf
         self._focal = rig[0].focal_or(config.smoother.default_focal)
 
@@ -208,7 +163,7 @@ class VioPipeline:
         images stay within 0.2 px).  Without enough tracks the raw IMU decides (standard deviations
         below ``static_acc_std`` and ``static_gyro_std``).
         """
-        c = self.config.policy
+        c = self.config.init
         imu = self.imu
         m = (imu.t >= t - c.static_window) & (imu.t <= t)
         if m.sum() < 5 or t - imu.t[0] < c.static_window:
@@ -235,7 +190,7 @@ class VioPipeline:
         return bool(means.std(axis=0).max() <= c.static_vibration_acc_std)
 
     def _static_init(self, t: float):
-        c = self.config.policy
+        c = self.config.init
         imu = self.imu
         m = (imu.t >= t - c.static_window) & (imu.t <= t)
         f_mean = imu.acc[m].mean(axis=0)
@@ -247,36 +202,49 @@ class VioPipeline:
                                                config=self.config.smoother, gravity=self.config.gravity)
         self.smoother.add_imu(imu.t, imu.gyro, imu.acc)
         self.init = InitReport("static", float(t), self._attempts, list(self._failures),
-                               elapsed=self._init_elapsed)
+                               elapsed=self._init_elapsed, time_offset=self._prior_offset)
 
     # ---------------------------------------------------------------- dynamic
 
-    def _try_closed_form(self):
-        c = self.config.policy
-        need = (c.window_frames - 1) * c.window_stride + 1
-        if len(self._frames) < need:
+    def _try_closed_form(self) -> bool:
+        """One call of the initialisation policy on the frames from the current start frame."""
+        c = self.config.init
+        n_fit = (len(self._frames) - 1) // c.window_stride + 1
+        if n_fit < c.window_frames:
             return False
-        self._attempts += 1
-        fr = self._frames[-need:]
+        n_before = len(self._memo)
         try:
-            w = frames_window(self.imu, self.rig, fr, c.window_stride)
+            dec = initialise_from(self.imu, self.rig, self._frames, 0, c, gravity=self.config.gravity,
+                                  prior_offset=self._prior_offset, memo=self._memo, max_new_windows=1)
         except InputError as exc:
-            self._failures.append((fr[-1].t, "input", str(exc)))
-            return False
-        if w is None:
-            self._failures.append((fr[-1].t, "no_data", "no tracks in the window"))
-            return False
-        out = initialise_window(w, solver=c.solver, estimate_gyro=c.estimate_gyro_bias, acc_bias=c.acc_bias,
-                                gravity=self.config.gravity, gates=c.gates, refine_config=c.refine)
-        if not out.ok:
-            self._failures.append((fr[-1].t, out.status, out.reason))
-            return False
-        rr = out.refine
-        self.smoother = VioSmoother.from_refine(rr, out.window, self.config.smoother)  # tracks may be dropped
-        self.smoother.add_imu(self.imu.t, self.imu.gyro, self.imu.acc)
-        self.init = InitReport("closed_form", float(rr.keyframe_times[-1]), self._attempts, list(self._failures),
-                               outcome=out, elapsed=self._init_elapsed)
-        return True
+            dec = None
+            self._failures.append((self._frames[-1].t, "input", str(exc)))
+        self._attempts += sum(1 for k in list(self._memo)[n_before:] if k[0] == "window")
+        t_now = float(self._frames[-1].t)
+        if dec is not None and dec.ok and self._weak_since is None:
+            self._weak_since = t_now
+        waited = self._weak_since is not None and t_now - self._weak_since >= c.stream_max_wait - 1e-9
+        if dec is not None and dec.ok and (dec.final or waited):
+            out = dec.outcome
+            rr = out.refine
+            self._shift = dec.shift
+            self.smoother = VioSmoother.from_refine(rr, out.window, self.config.smoother)  # tracks may be dropped
+            self.smoother.add_imu(self.imu.t, self.imu.gyro, self.imu.acc)
+            self.init = InitReport("closed_form", float(rr.keyframe_times[-1]), self._attempts, list(self._failures),
+                                   outcome=out, elapsed=self._init_elapsed, decision=dec,
+                                   time_offset=dec.time_offset, time_offset_std=dec.time_offset_std,
+                                   time_offset_source=dec.time_offset_source)
+            return True
+        if dec is not None and not dec.ok and not dec.pending:
+            self._failures.append((self._frames[-1].t, dec.outcome.status, dec.outcome.reason))
+        if dec is None or (dec.final and not dec.ok):
+            # refused at every size of the schedule: start again with the newest frames (the first
+            # window of the next start ends at the newest frame)
+            span = (c.window_frames - 1) * c.window_stride
+            self._frames = self._frames[max(c.try_every, len(self._frames) - 1 - span):]
+            self._memo = {}
+            self._weak_since = None
+        return False
 
     # ---------------------------------------------------------------- frames
 
@@ -305,12 +273,15 @@ class VioPipeline:
             self._frames.append(frame)
             self._frames = self._frames[-200:]
             f = _limit_tracks(frame, self.config.smoother_tracks)
+            if self._shift:  # onto the IMU clock with the estimated offset
+                if f.t + self._shift > self.imu.t[-1] or f.t_obs.max(initial=f.t) + self._shift > self.imu.t[-1]:
+                    return None
+                f = Frame(f.t + self._shift, f.cam, f.point_id, f.xy, f.t_obs + self._shift)
             return self.smoother.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs, zero_velocity=zv)
         t_start = time.perf_counter()
         self._frames.append(frame)
         self._n_frames += 1
-        c = self.config.policy
-        keep = (c.window_frames - 1) * c.window_stride + 1
+        c = self.config.init
         done = False
         if c.static_init and self._static(frame.t):
             self._init_elapsed += time.perf_counter() - t_start
@@ -321,7 +292,6 @@ class VioPipeline:
             self._init_elapsed += time.perf_counter() - t_start
             if done:
                 self.init = dataclasses.replace(self.init, elapsed=self._init_elapsed)
-        self._frames = self._frames[-max(keep, 200):]
         if done:
             return self.smoother.estimate()
         return None
@@ -339,15 +309,18 @@ def _limit_tracks(frame: Frame, n: int | None) -> Frame:
     return Frame(frame.t, frame.cam[keep], frame.point_id[keep], frame.xy[keep], frame.t_obs[keep])
 
 
-def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), progress=None) -> VioRun:
+def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), progress=None, *,
+            prior_offset: float = 0.0) -> VioRun:
     """Run the pipeline over recorded frames (each with t, cam, point_id, xy, t_obs), in time order.
 
     frames: a sequence or any iterable of frames (e.g. a :class:`visfm_gtsam.recording.FrameStream`,
-    consumed as it is produced).  progress: optional callable wrapping the frame iterable (e.g. tqdm).
+    consumed as it is produced).  config: the tree (resolve it with the recording's stated IMU noise:
+    :meth:`VioConfig.resolved`).  progress: optional callable wrapping the frame iterable (e.g. tqdm).
+    prior_offset: the camera-IMU offset the frame times already include, s (``Recording.time_offset``).
     """
     from collections.abc import Iterable, Mapping
 
-    pipe = VioPipeline(rig, imu, config)
+    pipe = VioPipeline(rig, imu, config, prior_offset=prior_offset)
     if isinstance(frames, (str, bytes, Mapping)) or not isinstance(frames, Iterable):
         raise InputError("frames", "a sequence or iterable of Frame (t, cam, point_id, xy, t_obs) in time order",
                          describe(frames))
