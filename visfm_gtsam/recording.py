@@ -16,20 +16,35 @@
 calibration.  Times are seconds from the start of the data (the first IMU
 sample); ``t0_abs`` converts to the dataset's own clock.  ``Recording.tracks``
 says where the tracks came from: "file", "frontend" or "groundtruth".
+
+Messy recordings: a damaged image (a file listed but missing, a zero-byte file or
+message, a truncated or undecodable file) skips its frame, recorded in
+``Recording.skipped`` with one ``logging`` warning (``strict=True`` raises at the
+first instead); spans of at least :data:`BLACKOUT_S` without any track are
+recorded in ``Recording.blackouts``; camera stamps whose range misses the IMU's
+(e.g. microseconds instead of nanoseconds) are one DataFormatError before any
+image is read.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from ._checks import check_int, describe, finite_scalar
+from ._checks import check_bool, check_int, describe, finite_scalar
 from .errors import InputError
 from .types import ImuData, Rig, frames_from_observations
 
-__all__ = ["Recording", "load_recording", "TRACK_SOURCES", "is_rosbag", "FrameStream"]
+__all__ = ["Recording", "load_recording", "TRACK_SOURCES", "is_rosbag", "FrameStream", "BLACKOUT_S"]
+
+_log = logging.getLogger(__name__)
+_log.addHandler(logging.NullHandler())
+
+#: shortest span without any feature track recorded in ``Recording.blackouts``, s
+BLACKOUT_S = 0.5
 
 #: ``tracks=`` of :func:`load_recording`: "auto" (the file's tracks, else the front end on the images),
 #: "frontend" (the images, required), "groundtruth" (synthesised from an ASL folder's ground truth).
@@ -52,6 +67,11 @@ class Recording:
     ``image`` (camera 0, uint8) and ``trails`` ({point id: (k, 2) pixels over the last frames});
     time_offset: the camera-IMU offset the frame times already include, s (Kalibr's
     ``timeshift_cam_imu`` of camera 0, t_imu = t_cam + offset; 0 when no calibration states one).
+    skipped: frames skipped for a damaged image, list of (t s, kind, detail) with kind one of
+    :data:`visfm_gtsam.io.images.DAMAGE_KINDS` and detail naming the file or message;
+    blackouts: spans of at least :data:`BLACKOUT_S` without any track, list of (t_first, t_last,
+    n_frames) -- the first and last frame without tracks, s, and their number.  For a stream both
+    lists fill when the stream has been consumed.
     """
 
     name: str
@@ -68,6 +88,8 @@ class Recording:
     imu_noise: object = None
     snapshot: object = None
     time_offset: float = 0.0
+    skipped: list = ()
+    blackouts: list = ()
 
     @property
     def duration(self) -> float:
@@ -122,11 +144,14 @@ class FrameStream:
     its :class:`Frame` objects come through a bounded queue (``queue_frames`` frames: memory stays
     flat however long the sequence), so on two cores the front end and the caller's smoother run in
     parallel.  After the iteration, :attr:`stats` and :attr:`snapshot` hold what the front end
-    reported.  A failure in the child is raised in the caller as the same error type.  Iterable once.
+    reported, :attr:`skipped` and :attr:`blackouts` its skipped frames and spans without tracks (as
+    :class:`Recording`'s, also when the child stopped on an error).  A failure in the child is
+    raised in the caller as the same error type.  Iterable once.
 
     spec: what the child opens -- ("euroc", mav0 folder, camera names, t0_ns, timeshift s, calib,
-    imu_calib) or ("rosbag", path, calib, imu_calib); rig, imu: the recording's; n_frames: the number
-    of image frames (for progress bars), or None.
+    imu_calib, options) or ("rosbag", path, calib, imu_calib, options), options a dict of
+    load_recording's max_imu_gap, cameras and strict; rig, imu: the recording's; n_frames: the
+    number of image frames (for progress bars), or None.
     """
 
     def __init__(self, spec: tuple, rig: Rig, imu: ImuData, frontend=None, n_frames: int | None = None,
@@ -139,6 +164,8 @@ class FrameStream:
         self.queue_frames = int(queue_frames)
         self.stats = None
         self.snapshot = None
+        self.skipped: list = []
+        self.blackouts: list = []
         self._used = False
 
     def __len__(self) -> int:
@@ -168,17 +195,20 @@ class FrameStream:
                 if kind == "frame":
                     t, cam, pid, xy, t_obs = payload
                     yield Frame(t, cam, pid, xy, t_obs)
+                elif kind == "notes":
+                    self.skipped.extend(payload[0])
+                    self.blackouts.extend(payload[1])
                 elif kind == "done":
                     self.stats, self.snapshot = payload
                     break
                 else:  # "error"
-                    cls, field, expected, actual, text = payload
+                    cls, field, expected, actual, hint, text = payload
                     if cls == "InputError":
-                        raise InputError(field, expected, actual)
-                    if cls == "DataFormatError":
+                        raise InputError(field, expected, actual, hint)
+                    if cls in ("DataFormatError", "DamagedImage"):
                         from .errors import DataFormatError
 
-                        raise DataFormatError(field, expected, actual)
+                        raise DataFormatError(field, expected, actual, hint)
                     raise InputError("DATA", "images the front end can process", text)
         finally:
             if proc.is_alive():
@@ -218,39 +248,82 @@ def _stream_child(spec, frontend, q) -> None:
     """Child process of :class:`FrameStream`: open the source, run the front end, send frames.
 
     OpenCV runs single-threaded here: the other core belongs to the consumer (the smoother), and
-    OpenCV's own thread pool would only compete with it."""
+    OpenCV's own thread pool would only compete with it; its log is silenced (errors come back
+    through the queue as one message)."""
+    skips = _Skips(True)
+    blackouts: list = []
     try:
         import cv2
 
+        from .io.images import silence_opencv_log
+
         cv2.setNumThreads(1)
+        silence_opencv_log()
         if spec[0] == "euroc":
-            _, mav0, names, t0_ns, shift, calib, imu_calib = spec
+            _, mav0, names, t0_ns, shift, calib, imu_calib, opt = spec
             from .io.euroc import read_euroc
             from .io.images import EurocImages
 
-            d = read_euroc(mav0)
+            skips = _Skips(opt["strict"])
+            d = read_euroc(mav0, max_imu_gap=opt["max_imu_gap"], cameras=opt["cameras"])
             kal, _ = _read_calib(calib, imu_calib)
-            rig = d.rig if kal is None else kal.rig
+            rig = d.rig if kal is None else _subset(kal, opt["cameras"]).rig
             src = EurocImages(mav0, cameras=names, t0_ns=t0_ns)
-            it = _prefetch((t + shift, imgs) for t, imgs in src)
+            it = _prefetch((t + shift, imgs) for t, imgs in src.frames(on_damaged=skips.callback))
             imu, n = d.imu, len(src)
         else:
-            _, path, calib, imu_calib = spec
+            _, path, calib, imu_calib, opt = spec
             from .io.rosbag import open_rosbag
 
+            skips = _Skips(opt["strict"])
             kal, kimu = _read_calib(calib, imu_calib)
-            bag = open_rosbag(path, kal, imu_calib=kimu)
-            frames = bag.iter_frames(uint16_bits=_uint16_bits(frontend))
+            bag = open_rosbag(path, _subset(kal, opt["cameras"]), imu_calib=kimu, max_imu_gap=opt["max_imu_gap"])
+            frames = bag.iter_frames(uint16_bits=_uint16_bits(frontend), on_damaged=skips.callback)
             rig, imu, it, n = bag.rig, bag.imu, _prefetch(frames), len(bag.frame_times)
 
         def send(f):
             q.put(("frame", (f.t, np.asarray(f.cam), np.asarray(f.point_id), np.asarray(f.xy), np.asarray(f.t_obs))))
 
-        _, stats, snap = _run_frontend(rig, imu, it, frontend, None, n, emit=send)
+        _, stats, snap = _run_frontend(rig, imu, it, frontend, None, n, emit=send, blackouts=blackouts)
+        q.put(("notes", (skips.items, blackouts)))
         q.put(("done", (stats, snap)))
     except Exception as exc:  # reported to the parent, which raises it
+        q.put(("notes", (skips.items, blackouts)))
         q.put(("error", (type(exc).__name__, getattr(exc, "field", None), getattr(exc, "expected", None),
-                         getattr(exc, "actual", None), f"{type(exc).__name__}: {exc}")))
+                         getattr(exc, "actual", None), getattr(exc, "hint", "") or "",
+                         f"{type(exc).__name__}: {exc}")))
+
+
+class _Skips:
+    """Collects the frames skipped for a damaged image: ``callback`` is the ``on_damaged`` of the
+    image sources (None with ``strict``: the first damaged image raises); one logging warning at
+    the first."""
+
+    def __init__(self, strict: bool):
+        self.items: list = []
+        self.callback = None if strict else self._skip
+
+    def _skip(self, t: float, exc) -> None:
+        if not self.items:
+            _log.warning("skipping a frame with a damaged image at t = %.3f s (%s); further ones are "
+                         "counted silently (strict=True / --strict stops at the first)", t, exc)
+        self.items.append((float(t), str(exc.kind), f"{exc.field}: {exc.actual}"))
+
+
+def _subset(kal, cameras):
+    """The Kalibr cameras ``cameras`` (indices, rig order) of ``kal`` (None: all; kal None: None)."""
+    if kal is None or cameras is None:
+        return kal
+    from .types import Rig
+
+    n = len(kal)
+    bad = [i for i in cameras if i >= n]
+    if bad:
+        raise InputError("--cameras", f"indices of the cameras of {kal.path} (0..{n - 1})", f"{list(cameras)}")
+    pos = {c: k for k, c in enumerate(cameras)}
+    return replace(kal, rig=Rig(tuple(kal.rig[i] for i in cameras)), names=tuple(kal.names[i] for i in cameras),
+                   topics=tuple(kal.topics[i] for i in cameras), timeshift=tuple(kal.timeshift[i] for i in cameras),
+                   overlaps=tuple(tuple(pos[j] for j in kal.overlaps[i] if j in pos) for i in cameras))
 
 
 def is_rosbag(path) -> bool:
@@ -264,7 +337,8 @@ def is_rosbag(path) -> bool:
 
 def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=None, frontend=None,
                    euroc_pixel_sigma: float = 0.5, seed: int = 0, progress=None, stream: bool = False,
-                   start: float | None = None, max_frames: int | None = None) -> Recording:
+                   start: float | None = None, max_frames: int | None = None, strict: bool = False,
+                   max_imu_gap: float | None = None, cameras=None) -> Recording:
     """Read a supported data source (see the module doc) into a :class:`Recording`.
 
     tracks: one of :data:`TRACK_SOURCES`.  calib / imu_calib: Kalibr ``camchain-imucam.yaml`` /
@@ -282,6 +356,12 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
     ``visfm init`` needs: its window and the window's growth); tracks then begin at ``start``.  A
     ``start`` past the last frame is an InputError before any image is read.  Other sources
     ignore them (their tracks are in the file).
+    strict: a damaged image (missing, zero-byte, truncated or undecodable) raises
+    :class:`visfm_gtsam.io.images.DamagedImage`; False (default): its frame is skipped and listed
+    in ``Recording.skipped``.  max_imu_gap: largest accepted interval between IMU samples, s (None:
+    10x the median interval; every source).  cameras: indices of the cameras to use, in rig order
+    (ASL folder's ``camN`` folders, a camchain's ``camN`` blocks; None: all), e.g. ``(0,)`` for a
+    stereo folder whose cam1 is empty.
     """
     from .io._common import as_path
     from .io.eqvio import default_eqvio_path, read_eqvio
@@ -293,11 +373,15 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
     if progress is not None and not callable(progress):
         raise InputError("progress", "None or a callable wrapping the frame iterable", describe(progress))
     start = finite_scalar("start", start, allow_none=True)
+    check_bool("strict", strict)
+    max_imu_gap = finite_scalar("max_imu_gap", max_imu_gap, positive=True, allow_none=True)
+    cameras = _check_cameras(cameras)
     check_int("max_frames", max_frames, minimum=1, allow_none=True)
     if stream and (start is not None or max_frames is not None):
         raise InputError("start", "None with stream=True (a stream runs the front end over every frame)",
                          repr(start if start is not None else max_frames))
     sel = (start, max_frames)
+    opt = {"strict": strict, "max_imu_gap": max_imu_gap, "cameras": cameras}
     if path is None:
         p = default_eqvio_path()
     else:
@@ -310,17 +394,34 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
         if tracks == "groundtruth":
             raise InputError("tracks", "'auto' or 'frontend' for a ROS bag (a bag has no ground truth to "
                              "synthesise tracks from)", repr(tracks))
-        return _rosbag(p, cams, frontend, progress, stream, calib, imu_calib, sel)
+        return _rosbag(p, cams, frontend, progress, stream, calib, imu_calib, sel, opt)
     if p.is_dir():
-        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, calib, imu_calib, sel)
+        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, calib, imu_calib, sel,
+                      opt)
+    if cameras is not None:
+        raise InputError("cameras", "None for an EqVIO CSV (its tracks name their cameras)", repr(cameras))
     if tracks != "auto" or cams[0] is not None:
         raise InputError("tracks" if tracks != "auto" else "calib",
                          "nothing else for an EqVIO CSV (it holds its tracks and calibration)",
                          repr(tracks if tracks != "auto" else str(calib)))
-    d = read_eqvio(p)
+    d = read_eqvio(p, max_imu_gap=max_imu_gap)
     frames = frames_from_observations(d.obs)
     return Recording(name=p.name, imu=d.imu, rig=d.rig, frames=frames, t0_abs=float(d.t0_abs), truth=None,
                      source="eqvio", path=p, tracks="file")
+
+
+def _check_cameras(cameras):
+    """``cameras`` of :func:`load_recording` checked: None or distinct non-negative ints -> tuple."""
+    if cameras is None:
+        return None
+    try:
+        out = tuple(cameras)
+    except TypeError:
+        raise InputError("cameras", "None or a sequence of camera indices, e.g. (0,)", describe(cameras)) from None
+    ok = out and all(isinstance(c, (int, np.integer)) and not isinstance(c, bool) and c >= 0 for c in out)
+    if not ok or len(set(out)) != len(out):
+        raise InputError("cameras", "None or distinct non-negative camera indices, e.g. (0,) or (0, 1)", repr(cameras))
+    return tuple(int(c) for c in out)
 
 
 def _read_calib(calib, imu_calib):
@@ -331,8 +432,13 @@ def _read_calib(calib, imu_calib):
     return cams, imu
 
 
-def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_frames: int | None, emit=None):
+def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_frames: int | None, emit=None,
+                  blackouts: list | None = None):
     """Front end over ``frame_iter`` ((t, [images])); frames outside the IMU span are skipped.
+
+    blackouts: a list that receives each run of consecutive frames without any track spanning at
+    least :data:`BLACKOUT_S` (from the last frame with tracks before it to the first after it, or the
+    ends of the data) as (t_first, t_last, n_frames) of its frames without tracks.
 
     Returns (frames with observations, stats, snapshot) -- with ``emit``, each frame with
     observations is passed to it instead of kept (the list comes back empty).  The snapshot (see
@@ -355,15 +461,33 @@ def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_fram
     recent: deque = deque(maxlen=10)
     snapshot = None
     k = 0
+    dark: list = []          # frames without tracks since the last frame with tracks: [t_prev, t_first, t_last, n]
+
+    def close_dark(t_next):
+        if dark and dark[3] and blackouts is not None:
+            t_prev = dark[1] if dark[0] is None else dark[0]
+            if t_next - t_prev >= BLACKOUT_S - 1e-9:
+                blackouts.append((dark[1], dark[2], dark[3]))
+                _log.warning("no feature track from t = %.2f to %.2f s (%d frames)", dark[1], dark[2], dark[3])
+
+    t_tracked = None
     for t, images in it:
         if t < t_lo or t > t_hi:
             continue
         f = tracker.process(t, images, imu)
         if len(f):
+            close_dark(t)
+            dark = []
+            t_tracked = t
             if emit is None:
                 out.append(f)
             else:
                 emit(f)
+        elif k > 0:
+            if not dark:
+                dark = [t_tracked, t, t, 0]
+            dark[2] = t
+            dark[3] += 1
         if snapshot is None:
             ids, uv = tracker.pixels(0)
             recent.append(dict(zip(ids.tolist(), uv)))
@@ -373,6 +497,8 @@ def _run_frontend(rig: Rig, imu: ImuData, frame_iter, frontend, progress, n_fram
                 snapshot = {"t": float(t), "image": img.copy(), "trails": trails}
                 recent.clear()
         k += 1
+    if dark:
+        close_dark(dark[2])
     return out, tracker.stats, snapshot
 
 
@@ -398,42 +524,58 @@ def _select(times: np.ndarray, sel, where: str) -> np.ndarray:
     return idx
 
 
-def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib, sel=(None, None)) -> Recording:
+def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib, sel=(None, None), opt=None) -> Recording:
     from .io.rosbag import open_rosbag
 
+    opt = opt or {"strict": False, "max_imu_gap": None, "cameras": None}
     kal, kimu = cams
     if kal is None:
         raise InputError("--calib", "a Kalibr camchain-imucam.yaml for a ROS bag (its cameras, topics and "
                          "timeshift)", "none given")
-    bag = open_rosbag(p, kal, imu_calib=kimu)
+    bag = open_rosbag(p, _subset(kal, opt["cameras"]), imu_calib=kimu, max_imu_gap=opt["max_imu_gap"])
     if stream:
-        fs = FrameStream(("rosbag", p, calib, imu_calib), bag.rig, bag.imu, frontend, len(bag.frame_times))
+        fs = FrameStream(("rosbag", p, calib, imu_calib, opt), bag.rig, bag.imu, frontend, len(bag.frame_times))
         return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=fs, t0_abs=float(bag.t0_abs), truth=None,
                          source="rosbag", path=p, tracks="frontend", imu_noise=bag.imu_noise,
-                         time_offset=float(bag.timeshift[0]))
+                         time_offset=float(bag.timeshift[0]), skipped=fs.skipped, blackouts=fs.blackouts)
     idx = _select(bag.frame_times, sel, str(p))
     t_lo = float(bag.frame_times[idx[0]]) if idx.size else None
     t_hi = float(bag.frame_times[idx[-1]]) if idx.size else None
-    it = bag.iter_frames(t_lo, t_hi, uint16_bits=_uint16_bits(frontend))
-    frames, stats, snap = _run_frontend(bag.rig, bag.imu, it, frontend, progress, int(idx.size))
+    skips, blackouts = _Skips(opt["strict"]), []
+    it = bag.iter_frames(t_lo, t_hi, uint16_bits=_uint16_bits(frontend), on_damaged=skips.callback)
+    frames, stats, snap = _run_frontend(bag.rig, bag.imu, it, frontend, progress, int(idx.size), blackouts=blackouts)
     if not frames:
-        raise InputError("DATA", "a bag whose images give feature tracks", f"{p}: no tracks")
+        raise InputError("DATA", "a bag whose images give feature tracks", f"{p}: no tracks" + _skip_note(skips))
     return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=frames, t0_abs=float(bag.t0_abs), truth=None,
                      source="rosbag", path=p, tracks="frontend", frontend_stats=stats, images=None,
-                     imu_noise=bag.imu_noise, snapshot=snap, time_offset=float(bag.timeshift[0]))
+                     imu_noise=bag.imu_noise, snapshot=snap, time_offset=float(bag.timeshift[0]),
+                     skipped=skips.items, blackouts=blackouts)
 
 
-def _has_images(mav0: Path) -> bool:
-    return any((c / "data").is_dir() and any((c / "data").iterdir()) for c in mav0.glob("cam*"))
+def _skip_note(skips) -> str:
+    return f" ({len(skips.items)} frames skipped for damaged images)" if skips.items else ""
+
+
+def _has_images(mav0: Path, camera: str | None = None) -> bool:
+    """Whether any camera folder (or the folder ``camera``) holds images."""
+    folders = mav0.glob("cam*") if camera is None else [mav0 / camera]
+    return any((c / "data").is_dir() and any((c / "data").iterdir()) for c in folders)
 
 
 def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress, stream=False, calib=None,
-           imu_calib=None, sel=(None, None)) -> Recording:
-    from .io.euroc import read_euroc, resolve_mav0
+           imu_calib=None, sel=(None, None), opt=None) -> Recording:
+    from .io.euroc import check_time_base, read_euroc, resolve_mav0
 
-    d = read_euroc(p)
+    opt = opt or {"strict": False, "max_imu_gap": None, "cameras": None}
+    d = read_euroc(p, max_imu_gap=opt["max_imu_gap"], cameras=opt["cameras"])
     kal, kimu = cams
+    kal = _subset(kal, opt["cameras"])
     rig = d.rig if kal is None else kal.rig
+    imu_ns = (d.t0_ns, d.t0_ns + int(round(float(d.imu.t[-1]) * 1e9)))
+    for name, tc in zip(d.camera_names, d.camera_times):
+        if tc is not None and tc.size:
+            cam_ns = (d.t0_ns + int(round(float(tc[0]) * 1e9)), d.t0_ns + int(round(float(tc[-1]) * 1e9)))
+            check_time_base(cam_ns, imu_ns, d.path / name / "data.csv", d.path / "imu0" / "data.csv")
     noise = d.imu_noise if kimu is None else kimu.noise
     mav0 = resolve_mav0(p)
     images = _has_images(mav0)
@@ -454,20 +596,48 @@ def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progre
         raise InputError(f"{p}: mav0/cam*/data", "images (mav0/cam*/data/*.png) for the front end", "no images")
     from .io.images import EurocImages
 
-    names = d.camera_names if kal is None else tuple(f"cam{i}" for i in range(len(rig)))
+    if kal is not None:
+        names = tuple(f"cam{i}" for i in (opt["cameras"] or range(len(rig))))
+    else:
+        names = d.camera_names
+    empty = [n for n in names if not _has_images(mav0, n)]
+    if empty:
+        rest = [n[3:] for n in names if n not in empty]
+        hint = f"use --cameras {','.join(rest)} (load_recording(cameras=({', '.join(rest)},)))" if rest else ""
+        raise InputError(f"{mav0 / empty[0]}", "images (data.csv and data/*.png) in every camera used", "none",
+                         hint)
     src = EurocImages(mav0, cameras=names, t0_ns=d.t0_ns)
     shift = 0.0 if kal is None else float(kal.timeshift[0])
     if stream:
-        fs = FrameStream(("euroc", mav0, names, d.t0_ns, shift, calib, imu_calib), rig, d.imu, frontend, len(src))
+        fs = FrameStream(("euroc", mav0, names, d.t0_ns, shift, calib, imu_calib, opt), rig, d.imu, frontend,
+                         len(src))
         return Recording(name=p.name, imu=d.imu, rig=rig, frames=fs, t0_abs=float(d.t0_abs), truth=d.ground_truth,
                          source="euroc", path=p, tracks="frontend", images=src, imu_noise=noise,
-                         time_offset=shift)
+                         time_offset=shift, skipped=fs.skipped, blackouts=fs.blackouts)
     idx = _select(src.times + shift, sel, f"{p}") if sel != (None, None) else None
-    items = (src[int(i)] for i in idx) if idx is not None else iter(src)
-    it = _prefetch((t + shift, imgs) for t, imgs in items)
-    frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src) if idx is None else int(idx.size))
+    skips, blackouts = _Skips(opt["strict"]), []
+    it = _prefetch((t + shift, imgs) for t, imgs in _frames_of(src, idx, skips.callback))
+    frames, stats, snap = _run_frontend(rig, d.imu, it, frontend, progress, len(src) if idx is None else int(idx.size),
+                                        blackouts=blackouts)
     if not frames:
-        raise InputError(f"{p}: mav0/cam*/data", "images that give feature tracks", "no tracks")
+        raise InputError(f"{p}: mav0/cam*/data", "images that give feature tracks", "no tracks" + _skip_note(skips))
     return Recording(name=p.name, imu=d.imu, rig=rig, frames=frames, t0_abs=float(d.t0_abs), truth=d.ground_truth,
                      source="euroc", path=p, tracks="frontend", frontend_stats=stats, images=src, imu_noise=noise,
-                     snapshot=snap, time_offset=shift)
+                     snapshot=snap, time_offset=shift, skipped=skips.items, blackouts=blackouts)
+
+
+def _frames_of(src, idx, on_damaged):
+    """Frames of an :class:`EurocImages` (all, or the indices ``idx``), damaged ones to ``on_damaged``
+    (None: raised)."""
+    from .io.images import DamagedImage
+
+    if idx is None:
+        yield from src.frames(on_damaged=on_damaged)
+        return
+    for i in idx:
+        try:
+            yield src[int(i)]
+        except DamagedImage as exc:
+            if on_damaged is None:
+                raise
+            on_damaged(float(src.times[int(i)]), exc)

@@ -143,7 +143,7 @@ def test_real_static_frames_vio_starts_static_and_stays_put(tmp_path, capsys):
     out = tmp_path / "traj.txt"
     # the 6 frames span 0.25 s: a static window of 0.2 s
     assert main(["vio", str(STATIC), "--out", str(out), "--quiet", "--no-plots",
-                 "--set", "policy.static_window=0.2"]) == 0
+                 "--set", "init.static_window=0.2"]) == 0
     assert "static initialisation" in capsys.readouterr().out
     p = read_tum(out).p_w
     assert np.abs(p - p[0]).max() < 0.01  # m; measured < 1e-3
@@ -168,11 +168,18 @@ def test_a_folder_with_neither_images_nor_tracks_is_refused(tmp_path, capsys):
 
 
 def test_a_missing_image_is_reported_from_the_front_end_process(tmp_path, capsys):
+    """With --strict the first damaged frame stops the run: one line from the front end's process,
+    naming the file; without it the frame is skipped and counted (tests/io/test_damaged_recordings.py)."""
     import shutil
 
     shutil.copytree(STATIC, tmp_path / "d")
     victim = sorted((tmp_path / "d" / "mav0" / "cam1" / "data").glob("*.png"))[3]
     victim.unlink()
-    assert main(["vio", str(tmp_path / "d"), "--out", str(tmp_path / "t.txt"), "--quiet", "--no-plots"]) == 2
+    assert main(["vio", str(tmp_path / "d"), "--out", str(tmp_path / "t.txt"), "--quiet", "--no-plots",
+                 "--strict"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and victim.name in err[0] and "readable image" in err[0]
+    assert main(["vio", str(tmp_path / "d"), "--out", str(tmp_path / "t2.txt"), "--quiet", "--no-plots",
+                 "--set", "init.static_window=0.2"]) == 0  # 6 frames over 0.25 s: a static window of 0.2 s
+    out = capsys.readouterr().out
+    assert "skipped 1 frame" in out and victim.name in out

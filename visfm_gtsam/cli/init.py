@@ -41,7 +41,7 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
             do_refine: bool = True, recording=None, known_acc_bias=None, gates: QualityGates | None = None,
             acc_bias: bool | None = None, grow=_UNSET, max_tilt_std_deg: float | None = None,
             tracks: str = "auto", calib=None, imu_calib=None, config: VioConfig | None = None,
-            progress=None) -> dict:
+            progress=None, strict: bool = False, max_imu_gap=None, cameras=None) -> dict:
     """``visfm init``: initialise on the window starting at the first frame at or after t0.
 
     config: the configuration tree (:class:`VioConfig`; its ``init`` section is the policy,
@@ -53,14 +53,17 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     window); a size reaching past the data is clipped to the data's end.
     known_acc_bias (3,) m/s^2 (gtsam sign): an accelerometer bias known from elsewhere (a previous
     run, a calibration); it is removed from the IMU and held in LM.
-    tracks, calib, imu_calib: how to load ``data`` (:func:`visfm_gtsam.recording.load_recording`);
+    tracks, calib, imu_calib, strict, max_imu_gap, cameras: how to load ``data``
+    (:func:`visfm_gtsam.recording.load_recording`);
     ignored with ``recording``.  On images the front end runs only on the frames the window and its
     growth can use (from the first frame at or after t0), so tracks begin at t0; ``progress``
     wraps that frame iterable (e.g. tqdm).
     Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu, g0_imu, acc_bias,
     gyro_bias, iterations, solver; time_offset, time_offset_std, time_offset_source, tilt_std_deg,
     velocity_std, imu_noise_source, warnings; plus details, among them ``tracks``: where the tracks
-    came from, and ``attempts``: (frames, window_s, status, tilt_std_deg) per window tried).
+    came from, ``skipped_frames``: frames skipped for a damaged image (named in ``warnings``, as
+    spans without tracks are), and ``attempts``: (frames, window_s, status, tilt_std_deg) per window
+    tried).
     """
     if config is not None and not isinstance(config, VioConfig):
         raise InputError("config", "None or a VioConfig", describe(config))
@@ -88,7 +91,8 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     if recording is None:
         need = (max((frames, *grow)) - 1) * stride + 1  # the largest window of the schedule
         rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, frontend=cfg.frontend,
-                             start=t0, max_frames=need, progress=progress)
+                             start=t0, max_frames=need, progress=progress, strict=strict,
+                             max_imu_gap=max_imu_gap, cameras=cameras)
     else:
         rec = recording
     i0 = rec.frame_index_at(t0)
@@ -134,6 +138,9 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     warnings = list(dec.warnings)
     if noise.source == "default" and rec.source != "eqvio":
         warnings.append("IMU noise: no calibration states it; EuRoC's ADIS16448 values assumed")
+    from .report import recording_warnings
+
+    warnings.extend(recording_warnings(rec.skipped, rec.blackouts))
     return {
         "t0": float(window.t0), "t0_abs": float(window.t0 + rec.t0_abs), "status": out.status, "reason": out.reason,
         "v0_imu": vec(out.v0), "g0_imu": vec(out.g0),
@@ -146,6 +153,7 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         "weak": dec.weak,
         "imu_noise_source": noise.source, "imu_noise": noise.describe(),
         "warnings": warnings,
+        "skipped_frames": len(rec.skipped),
         "tracks": rec.tracks,
         "frames": dec.frames, "stride": stride, "window_s": float(window.t_end - window.t0),
         "n_observations": len(window.obs), "n_points": int(cf.diagnostics.n_points),

@@ -49,6 +49,24 @@ def _add_source(p, tracks: bool = True):
     p.add_argument("--calib", default=None, metavar="CAMCHAIN",
                    help="Kalibr camchain-imucam.yaml (cameras, image topics, timeshift); required for a bag")
     p.add_argument("--imu-calib", default=None, metavar="IMU_YAML", help="Kalibr imu.yaml (noise, IMU topic)")
+    p.add_argument("--strict", action="store_true",
+                   help="stop at the first damaged image (default: skip its frame, count it, warn)")
+    p.add_argument("--max-imu-gap", type=float, default=None, metavar="S",
+                   help="largest accepted interval between IMU samples, s (default 10x the median interval)")
+    p.add_argument("--cameras", default=None, metavar="I,J",
+                   help="indices of the cameras to use, e.g. 0 for a stereo folder whose cam1 is empty "
+                        "(default: all)")
+
+
+def _source_options(args) -> dict:
+    """strict / max_imu_gap / cameras of :func:`visfm_gtsam.recording.load_recording` from ``args``."""
+    cams = None
+    if args.cameras is not None:
+        try:
+            cams = tuple(int(x) for x in args.cameras.split(","))
+        except ValueError:
+            raise InputError("--cameras", "comma-separated camera indices, e.g. 0 or 0,1", repr(args.cameras)) from None
+    return {"strict": args.strict, "max_imu_gap": args.max_imu_gap, "cameras": cams}
 
 
 def _add_config(p):
@@ -111,7 +129,7 @@ def _run_init(args) -> int:
             return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="track")
     rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
                   do_refine=not args.no_refine, known_acc_bias=ba, tracks=args.tracks, calib=args.calib,
-                  imu_calib=args.imu_calib, config=cfg, progress=bar, **kw)
+                  imu_calib=args.imu_calib, config=cfg, progress=bar, **_source_options(args), **kw)
     if args.json:
         print(json.dumps(rep))
     else:
@@ -136,7 +154,7 @@ def _run_vio(args) -> int:
     from .vio import run_vio_command
     return run_vio_command(args.data, out=args.out, config_file=args.config, overrides=args.set,
                            plots=not args.no_plots, progress=not args.quiet, tracks=args.tracks,
-                           calib=args.calib, imu_calib=args.imu_calib)
+                           calib=args.calib, imu_calib=args.imu_calib, **_source_options(args))
 
 
 def _add_track(sub):
@@ -153,7 +171,7 @@ def _run_track(args) -> int:
     from .track import run_track_command
     cfg = _load_config(args)
     return run_track_command(args.data, out=args.out, calib=args.calib, imu_calib=args.imu_calib,
-                             config=cfg, progress=not args.quiet)
+                             config=cfg, progress=not args.quiet, **_source_options(args))
 
 
 def _add_experiment(sub):

@@ -13,7 +13,7 @@ import numpy as np
 from ..io.tum import write_tum
 from ..vio.pipeline import VioRun
 
-__all__ = ["write_run", "summary_lines", "CSV_COLUMNS"]
+__all__ = ["write_run", "summary_lines", "CSV_COLUMNS", "recording_warnings"]
 
 _STATE = ("px", "py", "pz", "vx", "vy", "vz", "bax", "bay", "baz", "bgx", "bgy", "bgz")
 
@@ -28,7 +28,25 @@ _ONLINE = ("visfm vio: online estimate (what the smoother knew when each frame a
            "IMU pose in the world (z up), TUM: t tx ty tz qx qy qz qw; t on the dataset's clock, s")
 
 
-def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict:
+def recording_warnings(skipped, blackouts) -> list[str]:
+    """One warning per kind of skipped frame and per span without tracks (``Recording.skipped`` /
+    ``Recording.blackouts``): counts, times (s from the data start) and the first file named."""
+    from collections import defaultdict
+
+    out = []
+    by_kind = defaultdict(list)
+    for t, kind, detail in skipped:
+        by_kind[kind].append((t, detail))
+    for kind, items in by_kind.items():
+        times = ", ".join(f"{t:.2f}" for t, _ in items[:5]) + (", ..." if len(items) > 5 else "")
+        out.append(f"skipped {len(items)} frame(s), image {kind}, at t = {times} s (first: {items[0][1]})")
+    for t_first, t_last, n in blackouts:
+        out.append(f"no feature track from t = {t_first:.2f} to {t_last:.2f} s ({n} frames: black, blurred or "
+                   "featureless images)")
+    return out
+
+
+def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True, partial: str | None = None) -> dict:
     """Write the outputs of a run; returns their paths.  Every time is on the dataset's clock.
 
     * ``out`` (TUM): the smoothed estimate -- the smoother's final estimate at every
@@ -38,26 +56,26 @@ def write_run(run: VioRun, out: Path, t0_abs: float, plots: bool = True) -> dict
     * ``<stem>.csv``: both estimates per frame with velocity and biases, update time and
       keyframe flag (columns :data:`CSV_COLUMNS`);
     * ``<stem>_topdown.png`` (both estimates), ``<stem>_velocity_bias.png`` (smoothed).
-    Each TUM file starts with ``#`` lines saying which estimate it holds.
+    Each TUM file starts with ``#`` lines saying which estimate it holds; ``partial`` (the text
+    ``stopped at t = ... s: <reason>`` of a run cut short by an error) adds a first line
+    ``# partial: <partial>``.  A run without any estimate (never initialised) writes nothing and
+    returns an empty dict.
     """
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     est = run.estimates
     paths = {"tum": out, "tum_online": Path(f"{out.with_suffix('')}_online.txt"), "csv": out.with_suffix(".csv")}
     if not est:
-        write_tum(out, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)), comment=_SMOOTHED)
-        write_tum(paths["tum_online"], np.zeros(0), np.zeros((0, 3)), np.zeros((0, 4)), comment=_ONLINE)
-        with open(paths["csv"], "w", newline="") as fh:
-            csv.writer(fh).writerow(CSV_COLUMNS)
-        return paths
+        return {}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    head = "" if partial is None else f"partial: {partial}\n"
     on = run.online
-    write_tum(paths["tum_online"], on.t + t0_abs, on.p_w, on.R_wb, comment=_ONLINE)
+    write_tum(paths["tum_online"], on.t + t0_abs, on.p_w, on.R_wb, comment=head + _ONLINE)
     sm = run.smoothed
     if sm is not None:
-        write_tum(out, sm.t + t0_abs, sm.p_w, sm.R_wb, comment=_SMOOTHED)
+        write_tum(out, sm.t + t0_abs, sm.p_w, sm.R_wb, comment=head + _SMOOTHED)
     else:
-        write_tum(out, on.t + t0_abs, on.p_w, on.R_wb,
-                  comment=_SMOOTHED.replace("smoothed estimate", "smoothed estimate unavailable: online estimate"))
+        write_tum(out, on.t + t0_abs, on.p_w, on.R_wb, comment=head + _SMOOTHED.replace(
+            "smoothed estimate", "smoothed estimate unavailable: online estimate"))
 
     def cells(traj, i):
         if traj is None:

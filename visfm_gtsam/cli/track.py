@@ -46,13 +46,16 @@ def write_overlay(snapshot: dict, path: Path, uint16_bits: int = 16) -> Path:
 
 
 def run_track_command(data, *, out: str, calib=None, imu_calib=None, frontend=None, config=None,
-                      progress: bool = True, print_fn=print) -> int:
+                      progress: bool = True, print_fn=print, strict: bool = False, max_imu_gap=None,
+                      cameras=None) -> int:
     """Run the front end over ``data`` (an image folder or a bag), write the tracks CSV and an overlay.
 
     config: the configuration tree (:class:`visfm_gtsam.vio.config.VioConfig`), whose ``frontend``
     section runs the front end and which is written beside the tracks (``<stem>_config.yaml``);
     frontend: a :class:`visfm_gtsam.frontend.FrontendConfig` instead (without ``config``; None: the
-    defaults).  Its ``uint16_bits`` reaches the bag decoding, the tracker and the overlay alike."""
+    defaults).  Its ``uint16_bits`` reaches the bag decoding, the tracker and the overlay alike.
+    strict / max_imu_gap / cameras: as :func:`visfm_gtsam.recording.load_recording`; skipped frames
+    and spans without tracks are printed as warnings."""
     import sys
 
     from ..frontend import FrontendConfig
@@ -72,7 +75,8 @@ def run_track_command(data, *, out: str, calib=None, imu_calib=None, frontend=No
 
         def bar(it):
             return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="track")
-    rec = load_recording(data, tracks="frontend", calib=calib, imu_calib=imu_calib, frontend=frontend, progress=bar)
+    rec = load_recording(data, tracks="frontend", calib=calib, imu_calib=imu_calib, frontend=frontend, progress=bar,
+                         strict=strict, max_imu_gap=max_imu_gap, cameras=cameras)
     bits = (frontend if isinstance(frontend, FrontendConfig) else FrontendConfig()).uint16_bits
     write_eqvio(out, imu=rec.imu, rig=rec.rig, frames=rec.frames, t0_abs=rec.t0_abs,
                 meta={"source": str(rec.path), "tracks": "visfm frontend"})
@@ -82,6 +86,10 @@ def run_track_command(data, *, out: str, calib=None, imu_calib=None, frontend=No
              f"({n_obs / max(len(rec.frames), 1):.0f} per frame)")
     print_fn(f"front end: {s.detected} tracks started, {s.rejected_ransac} matches rejected by RANSAC, "
              f"{s.lost_fb} by the forward-backward check, stereo {s.stereo_matched} of {s.stereo_attempted} matched")
+    from .report import recording_warnings
+
+    for w in recording_warnings(rec.skipped, rec.blackouts):
+        print_fn(f"warning: {w}")
     paths = [str(out)]
     if rec.snapshot is not None:
         ov = Path(f"{out.with_suffix('') if out.suffix != '.gz' else out.with_suffix('').with_suffix('')}"

@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, VisfmError
 from ..metrics import ate_rmse
 from ._paths import output_path, write_resolved_config
 
@@ -14,19 +14,25 @@ __all__ = ["run_vio_command"]
 
 
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
-                    recording=None, print_fn=print, tracks: str = "auto", calib=None, imu_calib=None) -> int:
-    """``visfm vio``: load (tracks / calib / imu_calib as :func:`load_recording`), run, write outputs,
-    print a summary; returns the exit code."""
+                    recording=None, print_fn=print, tracks: str = "auto", calib=None, imu_calib=None,
+                    strict: bool = False, max_imu_gap=None, cameras=None) -> int:
+    """``visfm vio``: load (tracks / calib / imu_calib / strict / max_imu_gap / cameras as
+    :func:`load_recording`), run, write outputs, print a summary; returns the exit code.
+
+    An error while the frames are read (e.g. a damaged image with ``strict``) ends the run there:
+    what was estimated so far is written, marked partial (``# partial: stopped at t = ... s:
+    <reason>`` in the TUM files, a line of the summary), and the error is raised after it."""
     from ..recording import load_recording
     from ..vio.config import load_vio_config
     from ..vio.pipeline import run_vio
-    from .report import summary_lines, write_run
+    from .report import recording_warnings, summary_lines, write_run
 
     cfg = load_vio_config(config_file, overrides)
     out = output_path(out)
     # images: the front end runs in its own process while the frames are consumed (one progress bar below)
     rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True,
-                         frontend=cfg.frontend) if recording is None else recording
+                         frontend=cfg.frontend, strict=strict, max_imu_gap=max_imu_gap,
+                         cameras=cameras) if recording is None else recording
     cfg = cfg.resolved(rec.imu_noise)
     bar = None
     if progress:
@@ -35,9 +41,22 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
         def bar(it):
             return tqdm(it, total=len(rec.frames), unit="frame", file=sys.stderr, leave=False,
                         desc=f"vio {rec.name}")
-    run = run_vio(rec.imu, rec.rig, rec.frames, cfg, progress=bar, prior_offset=rec.time_offset)
+    stop: dict = {}
+
+    def frames():
+        try:
+            for f in rec.frames:
+                stop["t"] = f.t
+                yield f
+        except VisfmError as exc:  # the run ends here; its estimates are written, then the error is raised
+            stop["error"] = exc
+
+    run = run_vio(rec.imu, rec.rig, frames(), cfg, progress=bar, prior_offset=rec.time_offset)
+    partial = None
+    if "error" in stop:
+        partial = f"stopped at t = {stop.get('t', 0.0):.3f} s: {stop['error']}"
     try:
-        paths = write_run(run, out, rec.t0_abs, plots=plots)
+        paths = write_run(run, out, rec.t0_abs, plots=plots, partial=partial)
         paths["config"] = write_resolved_config(cfg, out)
     except OSError as exc:
         raise InputError("--out", "a writable output path", f"{str(out)!r} ({type(exc).__name__}: {exc})") from None
@@ -46,6 +65,10 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     print_fn(f"IMU noise: {cfg.imu_noise.describe()}")
     for line in summary_lines(run):
         print_fn(line)
+    for w in recording_warnings(rec.skipped, rec.blackouts):
+        print_fn(f"warning: {w}")
+    if partial is not None:
+        print_fn(f"partial run: {partial}")
     if rec.truth is not None and run.estimates:
         t = np.array([e.t for e in run.estimates])
         p_online = np.array([e.p_w for e in run.estimates])
@@ -56,4 +79,6 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
             print_fn(f"ATE against the ground truth (yaw + translation alignment): final estimate "
                      f"{ate_rmse(p_final[ok], p_true):.3f} m, online {ate_rmse(p_online[ok], p_true):.3f} m")
     print_fn("outputs: " + ", ".join(str(v) for v in paths.values()))
+    if "error" in stop:
+        raise stop["error"]
     return 0 if run.init.policy is not None else 1

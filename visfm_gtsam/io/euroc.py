@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import DataFormatError, InputError
 from ..imu_noise import ImuNoiseModel
 from ..types import Camera, ImuData, Rig
 from ._common import (as_path, check_imu, check_increasing, data_error, find_file, load_yaml, parse_table,
@@ -41,7 +41,7 @@ from ._common import (as_path, check_imu, check_increasing, data_error, find_fil
 from .groundtruth import GroundTruth
 
 __all__ = ["ImuNoiseParams", "EurocData", "read_euroc", "read_euroc_imu_yaml", "read_euroc_camera_yaml",
-           "resolve_mav0"]
+           "resolve_mav0", "check_time_base"]
 
 IMU_COLUMNS = ("timestamp", "w_RS_S_x", "w_RS_S_y", "w_RS_S_z", "a_RS_S_x", "a_RS_S_y", "a_RS_S_z")
 GT_COLUMNS = ("timestamp", "p_RS_R_x", "p_RS_R_y", "p_RS_R_z", "q_RS_w", "q_RS_x", "q_RS_y", "q_RS_z",
@@ -194,13 +194,48 @@ def _timestamps(table, column: str = "timestamp") -> np.ndarray:
     return ns
 
 
+_UNITS = (("microseconds", 1e3), ("milliseconds", 1e6), ("seconds", 1e9))
+
+
+def check_time_base(cam_ns: tuple, imu_ns: tuple, cam_where: str, imu_where: str) -> None:
+    """Camera stamps against IMU stamps, before any work: their ranges must overlap.
+
+    cam_ns, imu_ns: (first, last) stamps as read, in what should be nanoseconds; cam_where /
+    imu_where: the file (or bag topic) each came from.  Ranges that do not overlap raise one
+    DataFormatError naming both sources and both ranges; when the ratio of the two is about 1e3,
+    1e6 or 1e9 it names the likely unit (microseconds, milliseconds, seconds instead of ns).
+    """
+    c0, c1 = int(cam_ns[0]), int(cam_ns[1])
+    i0, i1 = int(imu_ns[0]), int(imu_ns[1])
+    if c0 <= i1 and c1 >= i0:
+        return
+    hint = "the camera and IMU clocks do not overlap"
+    cm, im = 0.5 * (c0 + c1), 0.5 * (i0 + i1)
+    if cm > 0 and im > 0:
+        r = float(np.log10(im / cm))
+        for unit, f in _UNITS:
+            e = np.log10(f)
+            if abs(r - e) < 0.5:
+                hint = f"the camera stamps look like {unit}, not nanoseconds (x {f:.0e} puts them in the IMU's range)"
+            elif abs(r + e) < 0.5:
+                hint = f"the IMU stamps look like {unit}, not nanoseconds (the camera's are {f:.0e} times larger)"
+    raise DataFormatError(f"{cam_where}: timestamp", f"camera stamps overlapping the IMU's ({imu_where}: "
+                          f"{i0} .. {i1} ns, {(i1 - i0) / 1e9:.1f} s)", f"{c0} .. {c1}", hint)
+
+
 def _read_imu(path: Path, max_gap):
     tab = parse_table(path, delimiter=",", default_names=IMU_COLUMNS, min_rows=2)
     ns = _timestamps(tab)
     vals = tab.floats(IMU_COLUMNS[1:])
     t_name = tab.names[tab.index(["timestamp"])[0]]
     a_name = tab.names[tab.index(["a_RS_S_x"])[0]]
-    check_imu(path, ns - ns[0], vals[:, 3:6], tab.lines, t_name, a_name, max_gap=max_gap, t_scale=1e-9)
+    try:
+        check_imu(path, ns - ns[0], vals[:, 3:6], tab.lines, t_name, a_name, max_gap=max_gap, t_scale=1e-9)
+    except DataFormatError as exc:
+        if "gap" not in exc.expected:
+            raise
+        raise DataFormatError(exc.field, exc.expected, exc.actual,
+                              "pass --max-imu-gap S (load_recording(max_imu_gap=S)) to accept it") from None
     return ns, vals
 
 
@@ -221,19 +256,26 @@ def _read_gt(path: Path, ns0: int) -> GroundTruth:
                        acc_bias=v[:, 13:16])
 
 
-def _camera_folders(mav0: Path) -> list:
-    found = []
+def _camera_folders(mav0: Path, cameras=None) -> list:
+    found = {}
     for p in mav0.iterdir():
         if p.is_dir() and p.name.startswith("cam") and p.name[3:].isdigit():
-            found.append((int(p.name[3:]), p))
-    return [p for _, p in sorted(found)]
+            found[int(p.name[3:])] = p
+    if cameras is None:
+        return [found[i] for i in sorted(found)]
+    missing = [i for i in cameras if i not in found]
+    if missing:
+        raise InputError("--cameras", f"indices of the camera folders of {mav0} ({sorted(found)})",
+                         f"{list(cameras)} (no cam{missing[0]})")
+    return [found[i] for i in cameras]
 
 
-def read_euroc(folder, *, max_imu_gap: float | None = None) -> EurocData:
+def read_euroc(folder, *, max_imu_gap: float | None = None, cameras=None) -> EurocData:
     """Read an EuRoC ASL dataset (the folder holding ``mav0`` or ``mav0`` itself).
 
     max_imu_gap: largest accepted interval between IMU samples, s (None: 10x
-    the median interval).
+    the median interval).  cameras: indices N of the ``camN`` folders to read, in
+    rig order (None: every camera folder); the others are not opened.
 
     Raises :class:`DataFormatError` naming the file and the column, key or line
     for: a missing folder or file (imu0/data.csv, imu0/sensor.yaml, a camera
@@ -253,7 +295,16 @@ def read_euroc(folder, *, max_imu_gap: float | None = None) -> EurocData:
     T_imu_b[:3, 3] = -T_b_imu[:3, :3].T @ T_b_imu[:3, 3]
 
     cams, names, rates, times = [], [], [], []
-    for folder_c in _camera_folders(mav0):
+    folders = _camera_folders(mav0, cameras)
+    if cameras is None:
+        bare = [f for f in folders if not (f / "sensor.yaml").is_file()]
+        if bare:
+            ok = [f.name[3:] for f in folders if f not in bare]
+            hint = (f"use --cameras {','.join(ok)} (load_recording(cameras=({', '.join(ok)},))) to read only "
+                    "the others" if ok else "")
+            raise data_error(bare[0] / "sensor.yaml", "file", "a camera calibration in every camera folder",
+                             "no such file" + (" (the folder is empty)" if not any(bare[0].iterdir()) else ""), hint)
+    for folder_c in folders:
         cam, rate = read_euroc_camera_yaml(folder_c / "sensor.yaml")
         T = T_imu_b @ cam.T_imu_cam
         cams.append(Camera(T, K=cam.K, dist=cam.dist, width=cam.width, height=cam.height, row_time=cam.row_time,

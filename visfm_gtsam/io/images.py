@@ -12,10 +12,17 @@ through it, with the significant bits of 16-bit data from
 2. Frames are the camera-0 timestamps for which every selected camera has an
    image within ``tolerance_ns`` (EuRoC's cameras are hardware-synchronised,
    so the timestamps agree exactly).
-3. Images are decoded one frame at a time with ``cv2.imread`` keeping their
-   depth and colour (``IMREAD_ANYDEPTH | IMREAD_ANYCOLOR``) and turned
-   grayscale by :func:`gray_image` at their native depth: colour files come
-   back grayscale, uint16 files as uint16.
+3. Images are decoded one frame at a time: the file's bytes are read by
+   Python and checked (:func:`check_image_bytes`: a missing file, a zero-byte
+   file, a PNG whose chunks are truncated or fail their CRC, a JPEG without
+   its end marker) before ``cv2.imdecode`` keeps their depth and colour
+   (``IMREAD_ANYDEPTH | IMREAD_ANYCOLOR``), so a damaged file is named by the
+   reader instead of by libpng on stderr; :func:`gray_image` turns them
+   grayscale at their native depth: colour files come back grayscale, uint16
+   files as uint16.
+4. A damaged image raises :class:`DamagedImage` (a ``DataFormatError`` with
+   its ``kind``: "missing", "empty" or "corrupt"); ``frames(on_damaged=...)``
+   skips such frames instead, handing each to the callback.
 
 Times are seconds from ``t0_ns`` -- by default the first IMU sample
 (``imu0/data.csv``), the clock of :func:`visfm_gtsam.io.read_euroc`; else the
@@ -30,14 +37,109 @@ from typing import Iterator, Sequence
 import numpy as np
 
 from .._checks import describe
-from ..errors import InputError
+from ..errors import DataFormatError, InputError
 from ._common import data_error, find_file, parse_table
 from .euroc import _camera_folders, resolve_mav0
 
-__all__ = ["EurocImages", "gray_image", "check_uint16_bits", "CHANNEL_ORDERS"]
+__all__ = ["EurocImages", "gray_image", "check_uint16_bits", "CHANNEL_ORDERS", "DamagedImage", "DAMAGE_KINDS",
+           "check_image_bytes", "decode_image_bytes", "read_image_file", "silence_opencv_log"]
 
 #: channel order of a colour image -> its number of channels (None: a mono image, 1 channel)
 CHANNEL_ORDERS = {"bgr": 3, "rgb": 3, "bgra": 4, "rgba": 4}
+
+
+#: kinds of :class:`DamagedImage`: a file listed but absent, a zero-byte file or message, undecodable data
+DAMAGE_KINDS = ("missing", "empty", "corrupt")
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+class DamagedImage(DataFormatError):
+    """An image that cannot be used: ``kind`` one of :data:`DAMAGE_KINDS`, ``detail`` what is wrong
+    (field: the file or message, as every DataFormatError)."""
+
+    def __init__(self, field: str, expected: str, actual: str, hint: str = "", kind: str = "corrupt"):
+        super().__init__(field, expected, actual, hint)
+        self.kind = kind
+        self.detail = actual
+
+    def __reduce__(self):  # picklable across process pools
+        return (type(self), (self.field, self.expected, self.actual, self.hint, self.kind))
+
+
+def check_image_bytes(data: bytes, where: str) -> None:
+    """Structure of encoded image bytes, checked without a decoder (so no decoder writes to stderr).
+
+    Zero bytes: DamagedImage kind "empty".  PNG (its signature): every chunk's length inside the
+    data and its CRC-32 right, IHDR first, IEND last -- otherwise kind "corrupt" (a truncated file
+    ends inside a chunk).  JPEG (FF D8): the end marker FF D9 within the last bytes.  Other formats
+    are left to the decoder.  where: the file or message named in the error.
+    """
+    import zlib
+
+    if len(data) == 0:
+        raise DamagedImage(where, "image", "0 bytes", kind="empty")
+    if data[:8] == _PNG_SIGNATURE:
+        pos, n, first = 8, len(data), True
+        while True:
+            if pos + 12 > n:
+                raise DamagedImage(where, "a complete PNG file", f"truncated at byte {n} (no IEND chunk)")
+            length = int.from_bytes(data[pos:pos + 4], "big")
+            ctype = data[pos + 4:pos + 8]
+            end = pos + 12 + length
+            if end > n:
+                raise DamagedImage(where, "a complete PNG file",
+                                   f"truncated at byte {n} inside chunk {ctype!r} (needs {end} bytes)")
+            if first and ctype != b"IHDR":
+                raise DamagedImage(where, "a PNG file whose first chunk is IHDR", f"chunk {ctype!r}")
+            crc = int.from_bytes(data[end - 4:end], "big")
+            if zlib.crc32(data[pos + 4:end - 4]) & 0xFFFFFFFF != crc:
+                raise DamagedImage(where, "a PNG file with valid chunk CRCs",
+                                   f"bad CRC in chunk {ctype!r} at byte {pos}")
+            if ctype == b"IEND":
+                return
+            pos, first = end, False
+    if data[:2] == b"\xff\xd8" and b"\xff\xd9" not in data[-64:]:
+        raise DamagedImage(where, "a complete JPEG file", f"truncated ({len(data)} bytes, no end marker)")
+
+
+def decode_image_bytes(data: bytes, where: str, flags: int | None = None) -> np.ndarray:
+    """Encoded image bytes -> the decoded array (``cv2.imdecode``, default flags IMREAD_ANYDEPTH |
+    IMREAD_ANYCOLOR), after :func:`check_image_bytes`; DamagedImage when the data is damaged or
+    the decoder refuses it."""
+    import cv2
+
+    check_image_bytes(data, where)
+    if flags is None:
+        flags = cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
+    if img is None:
+        raise DamagedImage(where, "image data that cv2.imdecode reads", f"undecodable ({len(data)} bytes)")
+    return img
+
+
+def read_image_file(path: Path) -> np.ndarray:
+    """A file's image (see :func:`decode_image_bytes`); a missing file is DamagedImage kind "missing"."""
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise DamagedImage(str(path), "a readable image file (listed in data.csv)", "missing (no such file)",
+                           kind="missing") from None
+    except OSError as exc:
+        raise DamagedImage(str(path), "a readable image file", f"{type(exc).__name__}: {exc}") from None
+    return decode_image_bytes(data, str(path))
+
+
+def silence_opencv_log() -> None:
+    """Silence OpenCV's own log (its WARN / ERROR lines on stderr), in the calling process: for a
+    command line or a worker process whose errors are reported as one message (not called at import)."""
+    import cv2
+
+    lg = getattr(getattr(cv2, "utils", None), "logging", None)
+    if lg is not None and hasattr(lg, "setLogLevel"):
+        lg.setLogLevel(getattr(lg, "LOG_LEVEL_SILENT", 0))
+    elif hasattr(cv2, "setLogLevel"):
+        cv2.setLogLevel(0)
 
 
 def check_uint16_bits(uint16_bits) -> int | None:
@@ -111,7 +213,9 @@ class EurocImages:
 
     ``len(src)`` frames; ``src.times`` (F,) s; ``src[i]`` or iteration gives
     ``(t, [image per camera])``, each image (h, w) grayscale at its file's depth (uint8, or
-    uint16 for 16-bit files); ``src.frames(start, stop, step)`` iterates a range.
+    uint16 for 16-bit files); ``src.frames(start, stop, step)`` iterates a range.  A frame with a
+    damaged image raises :class:`DamagedImage`; ``src.frames(..., on_damaged=f)`` skips it
+    instead, calling ``f(t, error)`` (t s; error the DamagedImage).
     """
 
     def __init__(self, folder, cameras: Sequence[str] | None = None, t0_ns: int | None = None,
@@ -169,25 +273,29 @@ class EurocImages:
         return [f[i] for f in self._files]
 
     def __getitem__(self, i: int) -> tuple:
-        import cv2
-
         n = len(self)
         if not isinstance(i, (int, np.integer)) or not -n <= i < n:
             raise InputError("frame index", f"an integer in [{-n}, {n - 1}]", repr(i))
         i = int(i) % n
         imgs = []
         for p in self.paths(i):
-            img = cv2.imread(str(p), cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR)
-            if img is None:
-                raise data_error(p, "image", "a readable image file", "missing or undecodable")
+            img = read_image_file(p)
             order = None if img.ndim == 2 else {3: "bgr", 4: "bgra"}.get(img.shape[2])   # cv2 decodes BGR(A)
             imgs.append(gray_image(img, order, None, name=str(p)))
         return float(self.times[i]), imgs
 
-    def frames(self, start: int = 0, stop: int | None = None, step: int = 1) -> Iterator[tuple]:
-        """Frames start, start + step, ... (< stop), decoded one at a time."""
+    def frames(self, start: int = 0, stop: int | None = None, step: int = 1, *, on_damaged=None) -> Iterator[tuple]:
+        """Frames start, start + step, ... (< stop), decoded one at a time.
+
+        on_damaged: None (a damaged image raises :class:`DamagedImage`) or a callable
+        ``f(t, error)`` called for each frame with a damaged image, which is then skipped."""
         for i in range(*slice(start, stop, step).indices(len(self))):
-            yield self[i]
+            try:
+                yield self[i]
+            except DamagedImage as exc:
+                if on_damaged is None:
+                    raise
+                on_damaged(float(self.times[i]), exc)
 
     def __iter__(self) -> Iterator[tuple]:
         return self.frames()

@@ -47,7 +47,7 @@ from ..errors import InputError, VisfmError
 from ..types import ImuData, Rig
 from ._common import ACC_G_RANGE, ACC_NORM_RANGE, IMU_GAP_FACTOR, as_path, data_error
 from ..imu_noise import ImuNoiseModel
-from .images import check_uint16_bits, gray_image
+from .images import DamagedImage, check_uint16_bits, decode_image_bytes, gray_image
 from .kalibr import KalibrCameras, KalibrImu
 
 __all__ = ["RosbagRecording", "open_rosbag", "write_rosbag", "IMAGE_ENCODINGS", "IMU_TYPE", "IMAGE_TYPE",
@@ -133,11 +133,12 @@ def _decode(msg, msgtype: str, path: Path, where: str) -> tuple:
         fmt = str(msg.format).lower()
         if "compresseddepth" in fmt:
             raise data_error(path, where, "a CompressedImage of a camera image (png or jpeg)", repr(msg.format))
-        buf = np.frombuffer(np.asarray(msg.data, dtype=np.uint8).tobytes(), dtype=np.uint8)
-        img = cv2.imdecode(buf, cv2.IMREAD_UNCHANGED) if buf.size else None
-        if img is None:
-            raise data_error(path, where, "compressed image data that cv2.imdecode reads",
-                             f"undecodable data ({buf.size} bytes, format {msg.format!r})")
+        raw = np.asarray(msg.data, dtype=np.uint8).tobytes()
+        try:
+            img = decode_image_bytes(raw, f"{path}: {where}", cv2.IMREAD_UNCHANGED)
+        except DamagedImage as exc:
+            raise DamagedImage(exc.field, "compressed image data that cv2.imdecode reads",
+                               f"{exc.actual} (format {msg.format!r})", kind=exc.kind) from None
         return img, None if img.ndim == 2 else {3: "bgr", 4: "bgra"}.get(img.shape[2])
     enc = str(msg.encoding).lower()
     if enc not in IMAGE_ENCODINGS:
@@ -146,6 +147,11 @@ def _decode(msg, msgtype: str, path: Path, where: str) -> tuple:
     h, w, step = int(msg.height), int(msg.width), int(msg.step)
     data = np.asarray(msg.data, dtype=np.uint8).reshape(-1)
     row = w * ch * nbytes
+    if data.size == 0:
+        raise DamagedImage(f"{path}: {where}", "image data", "an empty message (0 bytes)", kind="empty")
+    if h > 0 and w > 0 and step >= row and data.size < step * h:
+        raise DamagedImage(f"{path}: {where}", f"height x step = {step * h} bytes (encoding {enc})",
+                           f"{data.size} bytes (truncated)")
     if h <= 0 or w <= 0 or step < row or data.size < step * h:
         raise data_error(path, where, f"height x step bytes with step >= width x {ch * nbytes} (encoding {enc})",
                          f"height {h}, width {w}, step {step}, {data.size} bytes")
@@ -236,7 +242,7 @@ class RosbagRecording:
         return float(self.imu.t[-1] - self.imu.t[0])
 
     def iter_frames(self, t_start: float | None = None, t_end: float | None = None, *,
-                    uint16_bits: int | None = 16) -> Iterator[tuple]:
+                    uint16_bits: int | None = 16, on_damaged=None) -> Iterator[tuple]:
         """Synchronised frames with ``t_start <= t <= t_end`` (s, same clock as ``imu.t``), in time order.
 
         Yields ``(t, [image per camera])``: t = :attr:`frame_times` entry, images (H, W) grayscale
@@ -244,7 +250,12 @@ class RosbagRecording:
         data with ``uint16_bits`` significant bits (``FrontendConfig.uint16_bits``; None keeps them
         uint16).  Lazy: the bag is opened on the first ``next`` and each image is decoded when its
         message is reached; nothing beyond the current frame is decoded.
+        on_damaged: None (a damaged image -- an empty message, truncated pixel data, compressed data
+        that does not decode -- raises :class:`visfm_gtsam.io.images.DamagedImage`) or a callable
+        ``f(t, error)`` called once per frame holding a damaged image; that frame is skipped.
         """
+        if on_damaged is not None and not callable(on_damaged):
+            raise InputError("on_damaged", "None or a callable f(t, error)", describe(on_damaged))
         lo = finite_scalar("t_start", t_start, allow_none=True)
         hi = finite_scalar("t_end", t_end, allow_none=True)
         bits = check_uint16_bits(uint16_bits)
@@ -254,9 +265,9 @@ class RosbagRecording:
             keep &= ft >= lo
         if hi is not None:
             keep &= ft <= hi
-        return self._generate(np.flatnonzero(keep), bits)
+        return self._generate(np.flatnonzero(keep), bits, on_damaged)
 
-    def _generate(self, sel: np.ndarray, uint16_bits: int | None) -> Iterator[tuple]:
+    def _generate(self, sel: np.ndarray, uint16_bits: int | None, on_damaged=None) -> Iterator[tuple]:
         if sel.size == 0:
             return
         n_cam = len(self.rig)
@@ -280,20 +291,31 @@ class RosbagRecording:
                 if k is None or k < next_k or (k in pending and pending[k][c] is not None):
                     continue
                 where = f"topic {conn.topic} at stamp {stamp} ns"
-                native, order = _decode(msg, conn.msgtype, self.path, where)
                 try:
-                    img = gray_image(native, order, uint16_bits, name=where)
-                except InputError as exc:
-                    raise data_error(self.path, where, exc.expected, exc.actual) from None
-                cam = self.rig[c]
-                if cam.width is not None and img.shape != (cam.height, cam.width):
-                    raise data_error(self.path, where,
-                                     f"{cam.width}x{cam.height} images (the calibration of {self.camera_names[c]})",
-                                     f"{img.shape[1]}x{img.shape[0]}")
-                pending.setdefault(k, [None] * n_cam)[c] = img
+                    native, order = _decode(msg, conn.msgtype, self.path, where)
+                except DamagedImage as exc:
+                    if on_damaged is None:
+                        raise
+                    slot = pending.setdefault(k, [None] * n_cam)
+                    if not any(isinstance(x, DamagedImage) for x in slot):
+                        on_damaged(float(self.frame_times[sel[k]]), exc)
+                    slot[c] = exc
+                    native = None
+                if native is not None:
+                    try:
+                        img = gray_image(native, order, uint16_bits, name=where)
+                    except InputError as exc:
+                        raise data_error(self.path, where, exc.expected, exc.actual) from None
+                    cam = self.rig[c]
+                    if cam.width is not None and img.shape != (cam.height, cam.width):
+                        raise data_error(self.path, where,
+                                         f"{cam.width}x{cam.height} images (the calibration of "
+                                         f"{self.camera_names[c]})", f"{img.shape[1]}x{img.shape[0]}")
+                    pending.setdefault(k, [None] * n_cam)[c] = img
                 while next_k in pending and all(x is not None for x in pending[next_k]):
                     images = pending.pop(next_k)
-                    yield float(self.frame_times[sel[next_k]]), images
+                    if not any(isinstance(x, DamagedImage) for x in images):
+                        yield float(self.frame_times[sel[next_k]]), images
                     next_k += 1
                 if next_k == sel.size:
                     return
@@ -373,7 +395,8 @@ def _read_imu(path: Path, reader, topic: str, max_gap):
     if np.any(dts > limit):
         i = int(np.argmax(dts))
         raise data_error(path, f"topic {topic}", f"no IMU gap longer than {limit:.4g} s (median interval {med:.4g} s)",
-                         f"a gap of {dts[i]:.4g} s after stamp {ns_s[i]} ns", "pass max_imu_gap=... to accept it")
+                         f"a gap of {dts[i]:.4g} s after stamp {ns_s[i]} ns",
+                         "pass --max-imu-gap S (load_recording(max_imu_gap=S)) to accept it")
     med_acc = float(np.median(np.linalg.norm(vals[:, 3:6], axis=1)))
     if not ACC_NORM_RANGE[0] <= med_acc <= ACC_NORM_RANGE[1]:
         hint = ("the accelerometer looks like it is in units of g" if ACC_G_RANGE[0] <= med_acc <= ACC_G_RANGE[1]
@@ -447,6 +470,11 @@ def open_rosbag(path, cameras: KalibrCameras, imu_topic: str | None = None,
     for (ns, _, _), topic in zip(images, image_topics):
         if ns.size == 0:
             raise data_error(path, f"topic {topic}", "at least one image", "0 messages")
+    from .euroc import check_time_base
+
+    for (ns, _, _), topic in zip(images, image_topics):
+        check_time_base((int(ns[0]), int(ns[-1])), (int(imu_ns[0]), int(imu_ns[-1])),
+                        f"{path}: topic {topic}", f"topic {imu_topic}")
     t0_ns = int(imu_ns[0])
     shift_ns = [int(round(s * 1e9)) for s in cameras.timeshift]
     t_imu = [ns + s for (ns, _, _), s in zip(images, shift_ns)]   # IMU clock, ns
