@@ -131,8 +131,9 @@ class InitConfig:
     stream (``visfm vio``) an attempt is made every ``try_every`` frames; a stream cannot wait for
     the whole schedule's frames as a recording can, so once a window has passed every gate but not
     the tilt limit it waits at most ``stream_max_wait`` s for a larger one to arrive, then accepts
-    the best so far (flagged weak); a start refused at every size moves on to the newest frames.  solver "p2o" | "o2o"; estimate_gyro_bias: b_g by the
-    p2o residual first; acc_bias: the 9x9 closed form; gates: the closed form's quality gates;
+    the best so far (flagged weak); a start refused at every size moves on to the newest frames.
+    solver "p2o" | "o2o"; estimate_gyro_bias: b_g by the p2o residual first; acc_bias: the 9x9
+    closed form; gates: the closed form's quality gates;
     refine: LM on the window (its ``graph.imu`` is filled from the ``imu`` section);
     time_offset: :class:`TimeOffsetConfig`.  Static start (``visfm vio``): at rest over
     ``static_window`` s -- image motion below ``static_px`` with at least ``static_min_tracks``
