@@ -95,9 +95,9 @@ def test_vio_config_preset_equals_defaults_and_overrides(tmp_path):
 
 
 def test_vio_bad_override_is_exit_2(capsys):
-    assert main(["vio", "--set", "smoother.kf_max_dt=-1", "--quiet"]) == 2
+    assert main(["vio", "--set", "smoother.keyframes.max_dt=-1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "kf_max_dt" in err[0]
+    assert len(err) == 1 and "keyframes.max_dt" in err[0]
 
 
 @pytest.mark.parametrize("argv, code", [

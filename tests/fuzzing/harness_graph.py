@@ -32,6 +32,7 @@ from visfm_gtsam.closed_form import NO_GATES, OutlierConfig, solve_o2o, solve_p2
 from visfm_gtsam.errors import InputError
 from visfm_gtsam.graph import (GraphConfig, ImuNoiseModel, RefineConfig, RefineResult, build_graph,
                                export_for_smoother, refine)
+from visfm_gtsam.vio.keyframes import KeyframeConfig
 from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
 from visfm_gtsam.cli.init import init_at
 from visfm_gtsam.vio import InitPolicyConfig, VioConfig, VioPipeline, initialise_window, run_vio
@@ -214,6 +215,8 @@ def _m_configs(rng, base):
              "relinearize_skip": _pick(rng, [-1, 1.5, True]), "extra_updates": _pick(rng, [-2, "1", 0.5]),
              "imu": _pick(rng, [None, GraphConfig()]), "kf_max_dt": _pick(rng, [0.05, np.nan, "1"])}.get(
             f, _bad_real(rng))
+        if f.startswith("kf_"):  # the keyframe rules: section smoother.keyframes
+            return (lambda: SmootherConfig(keyframes=KeyframeConfig(**{f[3:]: v}))), f"KeyframeConfig:{f[3:]}"
         return (lambda: SmootherConfig(**{f: v})), f"SmootherConfig:{f}"
     if k == 5:
         f = str(rng.choice(["window_frames", "window_stride", "try_every", "solver", "estimate_gyro_bias", "acc_bias",

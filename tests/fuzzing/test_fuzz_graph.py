@@ -22,6 +22,8 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from visfm_gtsam import InputError, Observations, Rig, Status, solve_p2o
 from visfm_gtsam.graph import GraphConfig, RefineConfig, build_graph, export_for_smoother, refine
+from visfm_gtsam.vio import landmarks
+from visfm_gtsam.vio.keyframes import KeyframeConfig
 from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
 from visfm_gtsam.imu_noise import ImuNoiseModel
 from visfm_gtsam.vio.config import ImuConfig, VioConfig
@@ -107,7 +109,7 @@ def test_seed_without_landmarks_is_too_few_points(base):
     (lambda b: GraphConfig(estimate_gyro_bias="no"), "graph.estimate_gyro_bias"),
     (lambda b: RefineConfig(compute_marginals=1), "refine.compute_marginals"),
     (lambda b: export_for_smoother(b.result, inflate="2"), "inflate"),
-    (lambda b: SmootherConfig(kf_track_ratio=2.0), "smoother.kf_track_ratio"),
+    (lambda b: SmootherConfig(keyframes=KeyframeConfig(track_ratio=2.0)), "smoother.keyframes.track_ratio"),
     (lambda b: SmootherConfig(imu=None), "smoother.imu"),
     (lambda b: VioSmoother.from_state(b.stream.rig, np.nan, np.eye(3), *[np.zeros(3)] * 4), "t"),
     (lambda b: VioSmoother.from_state(b.stream.rig, 0.0, 2 * np.eye(3), *[np.zeros(3)] * 4), "R_wb"),
@@ -163,32 +165,31 @@ def _twin_camera_stream():
     return s, Rig((rig1[0], rig1[0]))
 
 
-def test_smoother_reset_path_after_an_indeterminate_update():
+def test_smoother_reset_path_after_an_indeterminate_update(monkeypatch):
     """Force a landmark seen only from one centre (two identical cameras) into iSAM2: it throws, the smoother is
     rebuilt from priors on the predicted state, counts the reset and carries on tracking."""
     s, twin = _twin_camera_stream()
     t0 = s.frames[0].t
     sm = VioSmoother.from_state(twin, t0, s.traj.rotation(t0)[0], s.traj.position(t0)[0], s.traj.velocity(t0)[0],
                                 np.zeros(3), np.zeros(3), imu=s.imu, config=SmootherConfig(lm_min_obs=2))
-    real_triangulate = sm._triangulate
+    real_triangulate = landmarks.triangulate_midpoint
 
-    def accept_the_degenerate_track(tr, cache):
-        if tr.obs and all(o[1] in (0, 1) for o in tr.obs) and len({o[0] for o in tr.obs}) == 1:
-            k, _, xy, _, sp = tr.obs[0]
-            T = sm._pose_of(k, cache).compose(sp)
-            return np.asarray(T.transformFrom(np.array([xy[0], xy[1], 1.0]) * 5.0))
-        return real_triangulate(tr, cache)
+    def accept_the_degenerate_track(T_wc, xy, focal, config):
+        centers = np.array([T.translation() for T in T_wc])
+        if np.abs(centers - centers[0]).max() == 0.0:  # every view from one centre: the twin cameras of one frame
+            return np.asarray(T_wc[0].transformFrom(np.array([xy[0][0], xy[0][1], 1.0]) * 5.0))
+        return real_triangulate(T_wc, xy, focal, config)
 
     injected = False
     for f in s.frames[1:60]:
         cam, pid, xy = f.cam, f.point_id, f.xy
         if not injected and f.t >= 0.5:  # one track seen by both (identical) cameras of one frame
-            sm._triangulate = accept_the_degenerate_track
+            monkeypatch.setattr(landmarks, "triangulate_midpoint", accept_the_degenerate_track)
             cam, pid, xy = np.r_[cam, 0, 1], np.r_[pid, 10**6, 10**6], np.r_[xy, [[0.01, 0.02], [0.01, 0.02]]]
         est = sm.add_frame(f.t, cam, pid, xy)
         if not injected and f.t >= 0.5 and est.keyframe:
             injected = True
-            sm._triangulate = real_triangulate
+            monkeypatch.setattr(landmarks, "triangulate_midpoint", real_triangulate)
             assert sm.stats["resets"] == 1
     assert injected and sm.stats["resets"] == 1
     assert sm.stats["landmarks_added"] > 10  # tracking resumed after the reset

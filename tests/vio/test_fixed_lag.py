@@ -98,7 +98,7 @@ def test_lag_in_keyframes(stream):
     (dict(lag=-1.0), "smoother.lag"),
     (dict(lag=float("nan")), "smoother.lag"),
     (dict(lag="5"), "smoother.lag"),
-    (dict(lag=1.0), "smoother.lag"),  # < lm_min_obs x kf_max_dt = 1.5 s
+    (dict(lag=1.0), "smoother.lag"),  # < lm_min_obs x keyframes.max_dt = 1.5 s
     (dict(lag=None, lag_keyframes=3), "smoother.lag_keyframes"),  # < lm_min_obs + 1
     (dict(lag=None, lag_keyframes=2.5), "smoother.lag_keyframes"),
     (dict(lag=5.0, lag_keyframes=10), "smoother.lag_keyframes"),

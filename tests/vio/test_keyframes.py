@@ -22,7 +22,7 @@ from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.stream import simulate_stream
 from visfm_gtsam.sim.trajectory import Sinusoids, Trajectory
 from visfm_gtsam.types import Frame
-from visfm_gtsam.vio.keyframes import KeyframeConfig
+from visfm_gtsam.vio.keyframes import DT_TOL, KeyframeConfig
 from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
 
 FPS = 20.0
@@ -77,7 +77,7 @@ def _oracle(s, config, frames, flags):
     last = Frame(0.0, np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2)))   # the start: no observations
     rows = []
     for f, kf in zip(frames, flags):
-        dt = f.t - last.t
+        dt = f.t - last.t + DT_TOL  # the rules' slack on frame times that are sums of floats
         par, share = _true_parallax(s, last, f)
         if dt < config.keyframes.min_dt:
             expect = False

@@ -12,9 +12,10 @@ from .interpolate import final_estimate, smooth_frames
 from .config import ImuConfig, InitConfig, TimeOffsetConfig, VioConfig
 from .init_policy import InitDecision, initialise_from
 from .pipeline import InitPolicyConfig, InitReport, VioPipeline, VioRun, run_vio
-from .smoother import FrameEstimate, SmootherConfig, VioSmoother
+from .keyframes import KeyframeConfig
+from .smoother import FrameEstimate, SmootherConfig, VioSmoother, check_frame
 
 __all__ = ["INIT_REFINE", "InitOutcome", "frames_window", "initialise_window", "final_estimate", "smooth_frames",
            "InitPolicyConfig", "InitReport", "VioConfig", "VioPipeline", "VioRun", "run_vio", "FrameEstimate",
-           "SmootherConfig", "VioSmoother", "ImuConfig", "InitConfig", "TimeOffsetConfig", "InitDecision",
-           "initialise_from"]
+           "SmootherConfig", "VioSmoother", "check_frame", "KeyframeConfig", "ImuConfig", "InitConfig",
+           "TimeOffsetConfig", "InitDecision", "initialise_from"]

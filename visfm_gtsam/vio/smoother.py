@@ -3,7 +3,11 @@
 :class:`VioSmoother` keeps a ``gtsam.IncrementalFixedLagSmoother`` (default,
 ``SmootherConfig.lag`` seconds or ``lag_keyframes`` keyframes) or a full
 ``gtsam.ISAM2`` (``lag=None``) over keyframe states X(k), V(k), B(k) (same keys
-and world frame as :mod:`.build`) and landmarks L(j):
+and world frame as :mod:`.build`) and landmarks L(j).  The parts: this module
+(configuration, frame checks, IMU buffer, keyframe factors, the iSAM2 update,
+gauge anchor, reset path), :mod:`.keyframes` (when a frame becomes a keyframe)
+and :mod:`.landmarks` (tracks, held-back observations, triangulation and
+admission of landmarks).
 
 1. Start: from a :class:`RefineResult` -- either the whole refined window graph
    and values (``seed="graph"``), or priors on its newest keyframe from the
@@ -12,31 +16,33 @@ and world frame as :mod:`.build`) and landmarks L(j):
 2. IMU samples arrive with :meth:`add_imu`; frames with :meth:`add_frame`.
    Every frame is answered: a keyframe with the smoother's estimate, any other
    frame with the IMU prediction from the last keyframe.
-3. Keyframe selection: at least ``kf_min_dt`` after the last keyframe, and
-   either ``kf_max_dt`` elapsed, the median rotation-compensated parallax of
-   the features shared with the last keyframe above ``kf_parallax_deg``, or
-   fewer than ``kf_track_ratio`` of them still tracked.
+3. Keyframe selection (:class:`~.keyframes.KeyframePolicy`, config section
+   ``keyframes``): at least ``keyframes.min_dt`` after the last keyframe, and
+   either ``keyframes.max_dt`` elapsed, the median rotation-compensated parallax
+   of the features shared with the last keyframe above ``keyframes.parallax_deg``,
+   or fewer than ``keyframes.track_ratio`` of them still tracked.
 4. A keyframe adds a ``CombinedImuFactor`` from the last keyframe (the same
    second-order-consistent preintegration as :mod:`.build`), optional
-   zero-velocity constraints while static, and projection factors with a Cauchy
-   loss for landmarks already in the graph.
-5. Landmark management -- how indeterminate systems are avoided: a new track is
-   held back (not in the graph) until it has ``lm_min_obs`` observations over at
-   least two distinct viewpoints, its midpoint triangulation from the current
-   keyframe estimates has a ray parallax >= ``lm_min_parallax_deg``, a positive
+   zero-velocity constraints while static (``zero_velocity_sigma``), and
+   projection factors with a Cauchy loss for landmarks already in the graph.
+5. Landmark management (:class:`~.landmarks.Landmarks`) -- how indeterminate
+   systems are avoided: a new track is held back (not in the graph) until it has
+   ``lm_min_obs`` observations over views at least ``lm_min_baseline`` apart, its
+   midpoint triangulation from the current keyframe estimates has a ray parallax
+   >= ``lm_min_parallax_deg`` and a condition <= ``lm_max_cond``, a positive
    depth in ``[lm_min_depth, lm_max_depth]`` in every view and a reprojection
    error below ``lm_max_reproj_px``; only then are the landmark and all its
    held-back observations added.  Observations of graph landmarks whose predicted
    reprojection error exceeds ``outlier_px`` are not added.  Tracks that leave
    view simply stop receiving factors; held-back tracks not seen for
-   ``kf_max_dt`` x 4 are dropped.  If gtsam still reports an indeterminate
-   system, the smoother is rebuilt from priors on the last good state (counted
-   in ``stats['resets']``) -- the ISAM2 object is never updated after such an
-   exception.  The same holds for the start: if iSAM2 refuses the refined
-   window graph (``seed="graph"``), the smoother starts from the newest
-   keyframe's priors instead and counts a reset.  No gtsam exception reaches
-   the caller; :meth:`VioSmoother.covariance` returns NaN matrices if the
-   marginals cannot be computed.
+   ``lm_horizon_kf`` x ``keyframes.max_dt`` are dropped.  If gtsam still reports
+   an indeterminate system, the smoother is rebuilt from priors on the last good
+   state (sigmas ``reset_sigmas``; counted in ``stats['resets']``) -- the ISAM2
+   object is never updated after such an exception.  The same holds for the
+   start: if iSAM2 refuses the refined window graph (``seed="graph"``), the
+   smoother starts from the newest keyframe's priors instead and counts a reset.
+   No gtsam exception reaches the caller; :meth:`VioSmoother.covariance` returns
+   NaN matrices if the marginals cannot be computed.
 6. Inputs are validated before any state changes: a malformed frame (times
    not after the previous frame, rolling-shutter times before the frame time
    or beyond the IMU, unknown cameras, a point twice in one camera, non-finite
@@ -58,9 +64,10 @@ and world frame as :mod:`.build`) and landmarks L(j):
    keyframe for :meth:`VioSmoother.keyframe_states`).  Gauge: the marginal
    factor carries the start prior's position and yaw ever more weakly (VIO
    cannot observe them), which leaves the window's system badly conditioned
-   (condition numbers ~1e13 after 100 s, then "indeterminate" failures);
+   (ever worse as the run goes on, until iSAM2 reports "indeterminate" systems);
    so the oldest keyframe in the window carries an anchor prior on its
-   position and yaw at their current estimate (``ANCHOR_SIGMA``), moved to the
+   position and yaw at their current estimate (sigmas ``anchor_sigma``, m and
+   rad; tilt ``anchor_tilt_sigma``, rad, left to gravity), moved to the
    next keyframe -- and removed from the graph, never marginalised -- when it
    leaves.  Cost of the lag: estimates older than the lag are no longer
    corrected (:meth:`VioSmoother.keyframe_states` returns them as they were
@@ -83,29 +90,35 @@ from .._checks import check_bool, check_int, describe, finite_scalar, float_arra
 from ..errors import InputError
 from ..kinematics import ImuKinematics
 from ..types import MAX_NORMALIZED_COORD, ImuData, Rig, Window
-from ..graph.build import ImuNoiseModel, check_landmark_ids, make_preintegration_params, preintegrate, projection_noises
+from ..graph.build import (ImuNoiseModel, check_landmark_ids, check_noise_usable, make_preintegration_params,
+                           preintegrate, projection_noises)
 from ..graph.export import export_for_smoother
 from ..graph.refine import GTSAM_ERRORS, RefineResult, gtsam_reason
 from ..states import StateTrajectory
+from .keyframes import KeyframeConfig, KeyframePolicy
+from .landmarks import Landmarks
 
-__all__ = ["SmootherConfig", "FrameEstimate", "VioSmoother", "check_frame"]
+__all__ = ["SmootherConfig", "KeyframeConfig", "FrameEstimate", "VioSmoother", "check_frame"]
 
 _log = logging.getLogger(__name__)
-
-#: Gauge anchor of the fixed-lag smoother: sigmas of the position (m) and yaw (rad) of the oldest keyframe in the
-#: window, held at its estimate; tilt (rad) stays free (gravity observes it).
-ANCHOR_SIGMA = 0.1
-ANCHOR_TILT_SIGMA = 10.0
 
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    """Options of :class:`VioSmoother` (units: s, px, deg, m).
+    """Options of :class:`VioSmoother` (units: s, px, deg, m; the module docstring says where each acts).
 
+    keyframes: the keyframe rules (:class:`KeyframeConfig`).  lm_*: landmark admission
+    (:mod:`.landmarks`): lm_min_obs observations over views lm_min_baseline (m) apart, parallax
+    lm_min_parallax_deg, condition of the triangulation's normal matrix <= lm_max_cond, depth in
+    [lm_min_depth, lm_max_depth], reprojection <= lm_max_reproj_px; held-back tracks unseen for
+    lm_horizon_kf x keyframes.max_dt are dropped.  outlier_px: gate on graph landmarks' observations.
     lag: the fixed-lag window, s: keyframes older than ``lag`` behind the newest one are marginalised
-    (>= lm_min_obs x kf_max_dt).  lag_keyframes: the window as a number of keyframes instead (lag must
-    then be None).  Both None: full iSAM2, which keeps every keyframe and landmark (cost and memory grow
-    with the run; see docs/long_runs.md).
+    (>= lm_min_obs x keyframes.max_dt).  lag_keyframes: the window as a number of keyframes instead (lag
+    must then be None).  Both None: full iSAM2, which keeps every keyframe and landmark (cost and memory
+    grow with the run; see docs/long_runs.md).  anchor_sigma (m for position, rad for yaw) and
+    anchor_tilt_sigma (rad): the fixed-lag gauge anchor on the oldest window keyframe.  reset_sigmas:
+    the priors of the reset path on the last good state -- rotation (rad), position (m), velocity
+    (m/s), accelerometer bias (m/s^2), gyroscope bias (rad/s).
     """
 
     imu: ImuNoiseModel = field(default_factory=ImuNoiseModel)
@@ -113,15 +126,15 @@ class SmootherConfig:
     cauchy_k: float | None = 2.0
     seed: str = "graph"
     prior_inflate: float = 1.0
-    kf_min_dt: float = 0.1
-    kf_max_dt: float = 0.5
-    kf_parallax_deg: float = 1.5
-    kf_track_ratio: float = 0.6
+    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
     lm_min_obs: int = 3
     lm_min_parallax_deg: float = 1.0
     lm_max_reproj_px: float = 3.0
     lm_min_depth: float = 0.2
     lm_max_depth: float = 60.0
+    lm_min_baseline: float = 1e-3
+    lm_max_cond: float = 1e8
+    lm_horizon_kf: float = 4.0
     outlier_px: float = 15.0
     relinearize_threshold: float = 0.1
     relinearize_skip: int = 10
@@ -130,6 +143,9 @@ class SmootherConfig:
     default_focal: float = 460.0
     lag: float | None = 5.0
     lag_keyframes: int | None = None
+    anchor_sigma: float = 0.1
+    anchor_tilt_sigma: float = 10.0
+    reset_sigmas: tuple[float, float, float, float, float] = (0.01, 0.05, 0.1, 0.1, 0.01)
 
     @property
     def fixed_lag(self) -> bool:
@@ -139,29 +155,33 @@ class SmootherConfig:
     def __post_init__(self):
         if self.seed not in ("graph", "priors"):
             raise InputError("smoother.seed", "'graph' or 'priors'", repr(self.seed))
-        for name in ("pixel_sigma", "prior_inflate", "kf_min_dt", "kf_max_dt", "kf_parallax_deg", "lm_min_parallax_deg",
-                     "lm_max_reproj_px", "lm_min_depth", "lm_max_depth", "outlier_px", "relinearize_threshold",
-                     "zero_velocity_sigma", "default_focal"):
+        if not isinstance(self.keyframes, KeyframeConfig):
+            raise InputError("smoother.keyframes", "a KeyframeConfig", describe(self.keyframes))
+        for name in ("pixel_sigma", "prior_inflate", "lm_min_parallax_deg", "lm_max_reproj_px", "lm_min_depth",
+                     "lm_max_depth", "lm_min_baseline", "lm_horizon_kf", "outlier_px", "relinearize_threshold",
+                     "zero_velocity_sigma", "default_focal", "anchor_sigma", "anchor_tilt_sigma"):
             finite_scalar(f"smoother.{name}", getattr(self, name), positive=True)
-        finite_scalar("smoother.kf_track_ratio", self.kf_track_ratio, nonneg=True)
+        if finite_scalar("smoother.lm_max_cond", self.lm_max_cond, positive=True) < 1:
+            raise InputError("smoother.lm_max_cond", "a condition number >= 1", repr(self.lm_max_cond))
         finite_scalar("smoother.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
         for name in ("lm_min_obs", "relinearize_skip", "extra_updates"):
             v = getattr(self, name)
             low = 2 if name == "lm_min_obs" else 0
             check_int(f"smoother.{name}", v, minimum=low, expected=f"an integer >= {low}")
-        if self.kf_max_dt < self.kf_min_dt:
-            raise InputError("smoother.kf_max_dt", f">= kf_min_dt = {self.kf_min_dt}", repr(self.kf_max_dt))
-        if self.kf_track_ratio > 1:
-            raise InputError("smoother.kf_track_ratio", "a fraction in [0, 1]", repr(self.kf_track_ratio))
         if self.lm_max_depth <= self.lm_min_depth:
             raise InputError("smoother.lm_max_depth", f"> lm_min_depth = {self.lm_min_depth}", repr(self.lm_max_depth))
-        if not isinstance(self.imu, ImuNoiseModel):
-            raise InputError("smoother.imu", "an ImuNoiseModel", describe(self.imu))
+        sig = self.reset_sigmas
+        if not isinstance(sig, (tuple, list, np.ndarray)) or len(sig) != 5:
+            raise InputError("smoother.reset_sigmas", "5 standard deviations (rotation rad, position m, velocity "
+                             "m/s, acc bias m/s^2, gyro bias rad/s)", describe(sig))
+        object.__setattr__(self, "reset_sigmas", tuple(
+            finite_scalar(f"smoother.reset_sigmas[{i}]", s, positive=True) for i, s in enumerate(sig)))
+        check_noise_usable("smoother.imu", self.imu)
         # the window must hold a held-back track's lm_min_obs keyframes
         finite_scalar("smoother.lag", self.lag, positive=True, allow_none=True)
-        min_lag = self.lm_min_obs * self.kf_max_dt
+        min_lag = self.lm_min_obs * self.keyframes.max_dt
         if self.lag is not None and self.lag < min_lag:
-            raise InputError("smoother.lag", f"None (full iSAM2) or >= lm_min_obs x kf_max_dt = {min_lag:g} s",
+            raise InputError("smoother.lag", f"None (full iSAM2) or >= lm_min_obs x keyframes.max_dt = {min_lag:g} s",
                              repr(self.lag))
         check_int("smoother.lag_keyframes", self.lag_keyframes, minimum=self.lm_min_obs + 1, allow_none=True,
                   expected=f"None or an integer >= lm_min_obs + 1 = {self.lm_min_obs + 1}")
@@ -225,13 +245,6 @@ class FrameEstimate:
     update_time: float
     n_landmarks: int
     n_observations: int
-
-
-@dataclass
-class _Track:
-    obs: list = field(default_factory=list)  # held back: (kf, cam, xy (2,), t_obs, body_P_sensor)
-    in_graph: bool = False
-    last_kf: int = -1  # newest keyframe that observed it (in the graph: that gave it a factor)
 
 
 class _ImuBuffer:
@@ -316,29 +329,26 @@ class VioSmoother:
         self.gravity = finite_scalar("gravity", gravity, positive=True)
         self.params = make_preintegration_params(config.imu, self.gravity)
         self._T_ic = [gtsam.Pose3(c.T_imu_cam) for c in rig.cameras]
-        self._R_ic = rig.R_imu_cam
-        self._p_ic = rig.p_imu_cam
         self._focal = [c.focal_or(config.default_focal) for c in rig.cameras]
         self._noise = projection_noises(rig, config.pixel_sigma, config.cauchy_k, config.default_focal)
         self._cal = gtsam.Cal3_S2(1.0, 1.0, 0.0, 0.0, 0.0)
         self._imu_buf = _ImuBuffer()
-        self._tracks: dict[int, _Track] = {}
-        self._n_in_graph = 0
+        self._keyframes = KeyframePolicy(config.keyframes, rig.R_imu_cam[0])
+        self._landmarks = Landmarks(config, self._focal, config.fixed_lag)
         # keyframe index -> time: the keyframes in the window (every keyframe since the last reset for full iSAM2)
         self._kf_t: dict[int, float] = {}
         self._t_kf = None  # time of the newest keyframe
-        # fixed lag: the smoother's lag in its stamp unit (s, or keyframe indices), landmarks by the keyframe
-        # of their newest factor (they leave the window with it), the last estimate of every keyframe
+        # fixed lag: the smoother's lag in its stamp unit (s, or keyframe indices), the last estimate of every
+        # keyframe
         self._lag = None if not config.fixed_lag else (
             float(config.lag) if config.lag is not None else float(config.lag_keyframes - 1))
-        self._lm_by_kf: dict[int, set] = {}
         self._log = _KeyframeLog()
         self._anchor = None  # (keyframe, factor index) of the gauge anchor
         self.stats = {"frames": 0, "keyframes": 0, "landmarks_added": 0, "observations_rejected": 0,
                       "resets": 0, "updates": 0, "keyframes_marginalized": 0, "landmarks_marginalized": 0}
         self._isam = None
 
-    # ------------------------------------------------------------------ starting
+    # ------------------------------------------------------------------ the smoother
 
     def _new_isam(self):
         p = gtsam.ISAM2Params()
@@ -361,11 +371,12 @@ class VioSmoother:
 
     def _anchor_factor(self, k: int):
         """Gauge anchor: position and yaw of keyframe k held at their current estimate (tilt left free)."""
+        c = self.config
         pose = self._isam.calculateEstimatePose3(X(k))
         R = pose.rotation().matrix()
         info = np.zeros((6, 6))
-        info[:3, :3] = R.T @ np.diag([1 / ANCHOR_TILT_SIGMA ** 2] * 2 + [1 / ANCHOR_SIGMA ** 2]) @ R
-        info[3:, 3:] = np.eye(3) / ANCHOR_SIGMA ** 2
+        info[:3, :3] = R.T @ np.diag([1 / c.anchor_tilt_sigma ** 2] * 2 + [1 / c.anchor_sigma ** 2]) @ R
+        info[3:, 3:] = np.eye(3) / c.anchor_sigma ** 2
         return gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Gaussian.Information(info))
 
     def _log_keyframes(self, ks) -> None:
@@ -384,6 +395,8 @@ class VioSmoother:
                 break
             out.append(k)
         return out
+
+    # ------------------------------------------------------------------ starting
 
     @classmethod
     def from_state(cls, rig: Rig, t: float, R_wb, p_w, v_w, acc_bias, gyro_bias, *,
@@ -425,7 +438,7 @@ class VioSmoother:
         v.insert(X(0), pose)
         v.insert(V(0), vel)
         v.insert(B(0), bias)
-        sm._start(g, v, [t], {})
+        sm._start(g, v, [t])
         if imu is not None:
             sm.add_imu(imu.t, imu.gyro, imu.acc)
         return sm
@@ -451,67 +464,68 @@ class VioSmoother:
                              f"t0 {float(window.t0)!r}, {len(window.obs)} observations")
         sm = cls(window.rig, config, result.window_graph.gravity)
         kf_times = [float(t) for t in wg.keyframe_times]
-        tracks: dict[int, _Track] = {}
         if config.seed == "graph":
             graph = gtsam.NonlinearFactorGraph(result.graph)
             values = gtsam.Values(result.values)
+            # the window's landmarks with the keyframe of their newest factor; the newest keyframe's camera-0
+            # features for the keyframe rules
+            newest = len(kf_times) - 1
+            landmarks: dict[int, int] = {}
+            features: dict = {}
             obs = window.obs
             for n in np.flatnonzero(wg.obs_mask):
                 pid = int(obs.point_id[n])
-                tr = tracks.setdefault(pid, _Track(in_graph=True))
                 k = int(wg.obs_keyframe[n])
-                tr.obs.append((k, int(obs.cam[n]), obs.xy[n].copy(), float(obs.t[n]), None))
-                tr.last_kf = max(tr.last_kf, k)
+                landmarks[pid] = max(landmarks.get(pid, -1), k)
+                if k == newest and int(obs.cam[n]) == 0:
+                    features[pid] = obs.xy[n].copy()
             try:
-                sm._start(graph, values, kf_times, tracks)
+                sm._start(graph, values, kf_times, landmarks, features)
             except GTSAM_ERRORS:
                 # iSAM2 refused the window graph (a weak landmark LM's damping had carried): start from the
                 # newest keyframe's priors instead -- the documented reset, counted as one
-                sm._start(*_priors_start(result, config), {})
+                sm._start(*_priors_start(result, config))
                 sm.stats["resets"] += 1
         else:
-            sm._start(*_priors_start(result, config), {})
+            sm._start(*_priors_start(result, config))
         sm.add_imu(window.imu.t, window.imu.gyro, window.imu.acc)
         return sm
 
-    def _start(self, graph, values, kf_times, tracks):
+    def _start(self, graph, values, kf_times, landmarks: dict | None = None, features: dict | None = None):
+        """A new iSAM2 from ``graph`` and ``values`` over keyframes 0.. with times ``kf_times``; landmarks: point
+        id -> keyframe of its newest factor for the landmarks of ``graph``; features: the newest keyframe's
+        camera-0 observations (point id -> xy)."""
+        landmarks = landmarks or {}
         self._isam = self._new_isam()
         self._anchor = None
         self._kf_t = {k: float(t) for k, t in enumerate(kf_times)}
         self._log = _KeyframeLog()
         self._t_kf = float(kf_times[-1])
         self._k = len(kf_times) - 1
-        self._lm_by_kf = {}
+        self._landmarks = Landmarks(self.config, self._focal, self.config.fixed_lag)
+        for pid, k in landmarks.items():
+            self._landmarks.add_graph_landmark(pid, k)
         stamps = {}
         if self._lag is not None:
             for k in self._kf_t:
                 stamps[X(k)] = stamps[V(k)] = stamps[B(k)] = self._stamp(k)
-            for pid, tr in tracks.items():
-                if tr.in_graph:
-                    stamps[L(pid)] = self._stamp(tr.last_kf)
-                    self._lm_by_kf.setdefault(tr.last_kf, set()).add(pid)
+            for pid, k in landmarks.items():
+                stamps[L(pid)] = self._stamp(k)
             for key in values.keys():
                 stamps.setdefault(key, self._stamp(self._k))
         self._update(graph, values, stamps)
         self._last_t = float(kf_times[-1])
-        self._tracks = tracks
         gone = self._leaving(self._k)
         for k in gone:  # a window longer than the lag: its oldest keyframes are already marginalised
             self._log.put(k, self._kf_t[k], values.atPose3(X(k)), values.atVector(V(k)),
                           values.atConstantBias(B(k)))
         for k in gone:
             del self._kf_t[k]
-            for pid in self._lm_by_kf.pop(k, ()):
-                del tracks[pid]
-        self._n_in_graph = sum(1 for tr in tracks.values() if tr.in_graph)
+        self._landmarks.leave(gone)
         self._read_latest()
         if self._lag is not None:
             self._log_keyframes(self._kf_t)
-        self._last_kf_obs = {}
-        for pid, tr in tracks.items():
-            for o in tr.obs:
-                if o[0] == self._k and o[1] == 0:
-                    self._last_kf_obs[pid] = o[2]
+        self._keyframes.remember(dict(features or {}))
 
     # ------------------------------------------------------------------ inputs
 
@@ -549,7 +563,6 @@ class VioSmoother:
         self._pose = self._isam.calculateEstimatePose3(X(k))
         self._vel = np.asarray(self._isam.calculateEstimateVector(V(k)))
         self._bias = self._isam.calculateEstimateConstantBias(B(k))
-        self._good = (k, self._pose, self._vel, self._bias)
 
     def predict(self, t: float) -> gtsam.NavState:
         """IMU prediction of the state at time t from the last keyframe."""
@@ -614,7 +627,7 @@ class VioSmoother:
         return FrameEstimate(t=float(t), R_wb=pose.rotation().matrix(), p_w=np.asarray(pose.translation()),
                              v_w=np.asarray(ns.velocity()), acc_bias=np.asarray(self._bias.accelerometer()),
                              gyro_bias=np.asarray(self._bias.gyroscope()), keyframe=kf, update_time=dt,
-                             n_landmarks=self._n_in_graph, n_observations=n_obs)
+                             n_landmarks=self._landmarks.n_in_graph, n_observations=n_obs)
 
     # ------------------------------------------------------------------ frames
 
@@ -646,33 +659,8 @@ class VioSmoother:
         return est
 
     def _is_keyframe(self, t, cam, pid, xy, ns, zero_velocity) -> bool:
-        c = self.config
-        dt = t - self._t_kf
-        if dt < c.kf_min_dt:
-            return False
-        if dt >= c.kf_max_dt:
-            return True
-        if zero_velocity:
-            return False
-        m = cam == 0
-        prev = self._last_kf_obs
-        if not prev:
-            return True
-        common = [(i, prev[p]) for i, p in zip(np.flatnonzero(m), pid[m]) if p in prev]
-        if len(common) < c.kf_track_ratio * len(prev):
-            return True
-        if not common:
-            return True
-        # rotation-compensated parallax in camera 0
-        R_rel = self._pose.rotation().matrix().T @ ns.pose().rotation().matrix()   # b_k <- b_now
-        R_c = self._R_ic[0].T @ R_rel @ self._R_ic[0]
-        idx = np.array([i for i, _ in common])
-        a = np.column_stack([xy[idx], np.ones(idx.size)])
-        b = np.column_stack([np.array([x for _, x in common]), np.ones(idx.size)])
-        a = (a / np.linalg.norm(a, axis=1, keepdims=True)) @ R_c.T
-        b = b / np.linalg.norm(b, axis=1, keepdims=True)
-        ang = np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1, 1)))
-        return bool(np.median(ang) >= c.kf_parallax_deg)
+        kf_R_b = self._pose.rotation().matrix().T @ ns.pose().rotation().matrix()   # b_kf <- b_now
+        return self._keyframes.decide(t - self._t_kf, cam, pid, xy, kf_R_b, zero_velocity)
 
     def _sensor_poses(self, t, t_obs, cam, ns):
         """body_P_sensor per observation (rolling-shutter offsets from the IMU)."""
@@ -693,11 +681,9 @@ class VioSmoother:
             out[n] = gtsam.Pose3(gtsam.Rot3(terms.R[j]), p_rel[j]).compose(self._T_ic[int(cam[n])])
         return out
 
-    def _add_keyframe(self, t, cam, pid, xy, t_obs, ns, zero_velocity):
-        c = self.config
-        k_prev = self._k
-        k = k_prev + 1
-        t_prev = self._t_kf
+    def _motion_factors(self, k_prev: int, k: int, t_prev: float, t: float, ns, zero_velocity: bool):
+        """(graph, values) of the new keyframe k: the IMU factor from k_prev, the zero-velocity constraints when
+        at rest, and the predicted state ``ns`` as the initial values."""
         graph = gtsam.NonlinearFactorGraph()
         values = gtsam.Values()
         pim = preintegrate(self._imu(t_prev, t), t_prev, t, self.params, self._bias)
@@ -706,10 +692,29 @@ class VioSmoother:
         values.insert(V(k), np.asarray(ns.velocity()))
         values.insert(B(k), self._bias)
         if zero_velocity:
-            sigma = c.zero_velocity_sigma
+            sigma = self.config.zero_velocity_sigma
             graph.add(gtsam.PriorFactorVector(V(k), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, sigma)))
             graph.add(gtsam.BetweenFactorPose3(X(k_prev), X(k), gtsam.Pose3(),
                                                gtsam.noiseModel.Isotropic.Sigma(6, sigma * (t - t_prev))))
+        return graph, values
+
+    def _move_anchor(self, graph, gone: list):
+        """Fixed lag, once keyframes have been marginalised: the gauge anchor on the oldest keyframe left,
+        added to ``graph`` as its last factor.  Returns (factor indices to remove, the anchored keyframe or
+        None when the anchor stays where it is)."""
+        if self._lag is None or not (gone or self._anchor is not None):
+            return [], None
+        oldest = next(iter(self._kf_t))
+        if self._anchor is not None and self._anchor[0] == oldest:
+            return [], None
+        graph.add(self._anchor_factor(oldest))
+        return ([self._anchor[1]] if self._anchor is not None else []), oldest
+
+    def _add_keyframe(self, t, cam, pid, xy, t_obs, ns, zero_velocity):
+        c = self.config
+        k_prev, t_prev = self._k, self._t_kf
+        k = k_prev + 1
+        graph, values = self._motion_factors(k_prev, k, t_prev, t, ns, zero_velocity)
         self._kf_t[k] = float(t)
         self._t_kf = float(t)
         self._k = k
@@ -721,63 +726,23 @@ class VioSmoother:
         self._log_keyframes(gone)
         for kk in gone:
             del self._kf_t[kk]
-        sensor = self._sensor_poses(t, t_obs, cam, ns)
-        pose_k = ns.pose()
-        poses = {k: pose_k}
-        new_lm = 0
-        new_points: dict = {}
-        for n in range(pid.shape[0]):
-            p = int(pid[n])
-            tr = self._tracks.get(p)
-            if tr is None:
-                tr = self._tracks[p] = _Track()
-            if tr.in_graph:
-                # gate gross outliers against the current estimate
-                pt = new_points[p] if p in new_points else self._isam.calculateEstimatePoint3(L(p))
-                if not self._reproj_ok(pose_k.compose(sensor[n]), pt, xy[n], c.outlier_px / self._focal[int(cam[n])]):
-                    self.stats["observations_rejected"] += 1
-                    continue
-                graph.add(self._factor(xy[n], int(cam[n]), k, p, sensor[n]))
-                self._restamp(p, tr, k, stamps)
-                continue
-            if tr.obs and tr.obs[0][0] not in self._kf_t:  # observations from keyframes that left the window
-                tr.obs = [o for o in tr.obs if o[0] in self._kf_t]
-            tr.obs.append((k, int(cam[n]), xy[n].copy(), float(t_obs[n]), sensor[n]))
-            tr.last_kf = k
-            if len(tr.obs) >= c.lm_min_obs:
-                pt = self._triangulate(tr, poses)
-                if pt is not None:
-                    values.insert(L(p), pt)
-                    new_points[p] = pt
-                    for (kk, cc, xx, _, sp) in tr.obs:
-                        graph.add(self._factor(xx, cc, kk, p, sp))
-                    tr.in_graph = True
-                    tr.obs = []
-                    self._n_in_graph += 1
-                    tr.last_kf = -1
-                    self._restamp(p, tr, k, stamps)
-                    new_lm += 1
+        # landmarks: gated observations of graph landmarks, admitted held-back tracks
+        adm = self._landmarks.observe(k, cam, pid, xy, self._sensor_poses(t, t_obs, cam, ns), self._kf_t,
+                                      ns.pose(), lambda kk: self._isam.calculateEstimatePose3(X(kk)),
+                                      lambda p: self._isam.calculateEstimatePoint3(L(p)))
+        for p, pt in adm.new_points.items():
+            values.insert(L(p), pt)
+        for xx, cc, kk, p, sp in adm.factors:
+            graph.add(self._factor(xx, cc, kk, p, sp))
+        for p in adm.restamped:
+            stamps[L(p)] = stamp
+        self.stats["observations_rejected"] += adm.rejected
         # landmarks whose newest factor is on a leaving keyframe leave the window with it (the smoother
-        # marginalises them): forget their tracks
-        for kk in gone:
-            for p in self._lm_by_kf.pop(kk, ()):
-                del self._tracks[p]
-                self._n_in_graph -= 1
-                self.stats["landmarks_marginalized"] += 1
+        # marginalises them); stale held-back tracks are dropped
+        self.stats["landmarks_marginalized"] += self._landmarks.leave(gone)
         self.stats["keyframes_marginalized"] += len(gone)
-        # drop stale held-back tracks (and those whose last keyframe left the window)
-        horizon = t - 4 * c.kf_max_dt
-        kf_t = self._kf_t
-        for p in [p for p, tr in self._tracks.items() if not tr.in_graph and kf_t.get(tr.last_kf, -np.inf) < horizon]:
-            del self._tracks[p]
-        # fixed lag, once keyframes have been marginalised: move the gauge anchor to the oldest keyframe left
-        remove, anchor = [], None
-        if self._lag is not None and (gone or self._anchor is not None):
-            oldest = next(iter(self._kf_t))
-            if self._anchor is None or self._anchor[0] != oldest:
-                anchor = oldest
-                graph.add(self._anchor_factor(oldest))  # the last new factor
-                remove = [self._anchor[1]] if self._anchor is not None else []
+        self._landmarks.drop_stale(t - c.lm_horizon_kf * c.keyframes.max_dt, self._kf_t)
+        remove, anchor = self._move_anchor(graph, gone)
         try:
             self._update(graph, values, stamps, remove)
             if anchor is not None:
@@ -793,81 +758,29 @@ class VioSmoother:
         if self._lag is not None:
             self._log.put(k, t, self._pose, self._vel, self._bias)
         self.stats["keyframes"] += 1
-        self.stats["landmarks_added"] += new_lm
-        self._last_kf_obs = {int(p): xy[i] for i, p in enumerate(pid) if cam[i] == 0}
+        self.stats["landmarks_added"] += len(adm.new_points)
+        self._keyframes.remember({int(p): xy[i] for i, p in enumerate(pid) if cam[i] == 0})
         self._trim_imu()
-
-    def _restamp(self, p: int, tr: _Track, k: int, stamps: dict) -> None:
-        """Graph landmark p got a factor on keyframe k: it stays in the window as long as k does."""
-        if self._lag is not None and tr.last_kf != k:
-            old = self._lm_by_kf.get(tr.last_kf)
-            if old is not None:
-                old.discard(p)
-            self._lm_by_kf.setdefault(k, set()).add(p)
-            stamps[L(p)] = stamps[X(k)]
-        tr.last_kf = k
 
     def _factor(self, xy, cam, k, p, sensor):
         return gtsam.GenericProjectionFactorCal3_S2(np.asarray(xy, float), self._noise[cam], X(k), L(p), self._cal,
                                                     False, False, sensor)
 
-    @staticmethod
-    def _reproj_ok(T_wc: gtsam.Pose3, pt, xy, tol) -> bool:
-        pc = T_wc.transformTo(pt)
-        if pc[2] <= 0:
-            return False
-        return bool(np.hypot(pc[0] / pc[2] - xy[0], pc[1] / pc[2] - xy[1]) <= tol)
-
-    def _pose_of(self, k, cache):
-        if k not in cache:
-            cache[k] = self._isam.calculateEstimatePose3(X(k))
-        return cache[k]
-
-    def _triangulate(self, tr: _Track, cache):
-        """Midpoint triangulation with parallax, depth and reprojection checks; None if rejected."""
-        c = self.config
-        centers, rays, Ts = [], [], []
-        for (k, cam, xy, _, sp) in tr.obs:
-            T = self._pose_of(k, cache).compose(sp)
-            Ts.append(T)
-            R = T.rotation().matrix()
-            d = R @ np.array([xy[0], xy[1], 1.0])
-            rays.append(d / np.linalg.norm(d))
-            centers.append(np.asarray(T.translation()))
-        rays = np.array(rays)
-        centers = np.array(centers)
-        if np.linalg.norm(centers - centers[0], axis=1).max() < 1e-3:
-            return None
-        mean = rays.sum(axis=0)
-        mean /= np.linalg.norm(mean)
-        par = 2.0 * np.degrees(np.arccos(np.clip(rays @ mean, -1, 1)).max())
-        if par < c.lm_min_parallax_deg:
-            return None
-        P = np.eye(3)[None] - rays[:, :, None] * rays[:, None, :]
-        A = P.sum(axis=0)
-        if np.linalg.cond(A) > 1e8:
-            return None
-        pt = np.linalg.solve(A, np.einsum("nij,nj->i", P, centers))
-        for (k, cam, xy, _, _), T in zip(tr.obs, Ts):
-            pc = T.transformTo(pt)
-            if not (c.lm_min_depth <= pc[2] <= c.lm_max_depth):
-                return None
-            err = np.hypot(pc[0] / pc[2] - xy[0], pc[1] / pc[2] - xy[1]) * self._focal[cam]
-            if err > c.lm_max_reproj_px:
-                return None
-        return pt
+    # ------------------------------------------------------------------ reset
 
     def _reset(self, t, ns):
-        """Rebuild the smoother from priors on the last good state after a gtsam failure."""
+        """Rebuild the smoother from priors (``config.reset_sigmas``) on the last good state after a gtsam
+        failure."""
         self.stats["resets"] += 1
-        bias = self._good[3]
+        s_rot, s_pos, s_vel, s_acc, s_gyr = self.config.reset_sigmas
+        bias = self._bias
         k = self._k
         g = gtsam.NonlinearFactorGraph()
         g.add(gtsam.PriorFactorPose3(X(k), ns.pose(),
-                                     gtsam.noiseModel.Diagonal.Sigmas(np.array([0.01] * 3 + [0.05] * 3))))
-        g.add(gtsam.PriorFactorVector(V(k), np.asarray(ns.velocity()), gtsam.noiseModel.Isotropic.Sigma(3, 0.1)))
+                                     gtsam.noiseModel.Diagonal.Sigmas(np.array([s_rot] * 3 + [s_pos] * 3))))
+        g.add(gtsam.PriorFactorVector(V(k), np.asarray(ns.velocity()), gtsam.noiseModel.Isotropic.Sigma(3, s_vel)))
         g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Diagonal.Sigmas(
-            np.array([0.1] * 3 + [0.01] * 3))))
+            np.array([s_acc] * 3 + [s_gyr] * 3))))
         v = gtsam.Values()
         v.insert(X(k), ns.pose())
         v.insert(V(k), np.asarray(ns.velocity()))
@@ -877,10 +790,8 @@ class VioSmoother:
         self._kf_t = {k: self._t_kf}
         stamp = self._stamp(k)
         self._update(g, v, {X(k): stamp, V(k): stamp, B(k): stamp})
-        self._tracks = {}
-        self._n_in_graph = 0
-        self._lm_by_kf = {}
-        self._last_kf_obs = {}
+        self._landmarks = Landmarks(self.config, self._focal, self.config.fixed_lag)
+        self._keyframes.remember({})
         self._read_latest()
         if self._lag is not None:
             self._log = _KeyframeLog()  # as for full iSAM2: the trajectory restarts at the reset
@@ -890,7 +801,7 @@ class VioSmoother:
 def _priors_start(result: RefineResult, config: SmootherConfig):
     """(graph, values, keyframe times): the newest refined keyframe renumbered as keyframe 0, with the
     priors of :func:`export_for_smoother` (its marginals, inflated by ``config.prior_inflate``)."""
-    h = export_for_smoother(result, inflate=config.prior_inflate)
+    h = export_for_smoother(result, inflate=config.prior_inflate, max_landmarks=0)  # pose priors only
     k = h.index
     graph = gtsam.NonlinearFactorGraph()
     for i in range(h.priors.size()):
