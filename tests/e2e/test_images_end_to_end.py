@@ -66,7 +66,7 @@ def test_init_on_a_rendered_folder_against_ground_truth(flight, capsys):
         assert r["status"] == "ok" and r["tracks"] == "frontend"
         s = gt.at(np.array([r["t0"]]))
         errs.append(100.0 * velocity_error(np.array(r["v0_imu"]), s.R_w[0].T @ s.v_w[0]))
-    assert max(errs) < 4.0  # percent; measured 0.64 and 1.60 % (target: median 5 %)
+    assert max(errs) < 4.0  # percent; measured 1.09 and 1.63 % (target: median 5 %)
 
 
 def test_track_then_init_on_the_csv_gives_the_same_answer(flight, tmp_path, capsys):
@@ -89,7 +89,7 @@ def test_track_then_init_on_the_csv_gives_the_same_answer(flight, tmp_path, caps
     s = gt.at(np.array([c["t0"]]))
     v_true = s.R_w[0].T @ s.v_w[0]
     errs = [100.0 * velocity_error(np.array(r["v0_imu"]), v_true) for r in (a, c)]
-    assert max(errs) < 4.0, errs  # percent; measured ...
+    assert max(errs) < 4.0, errs  # percent; measured 1.22 (tracks from the start) and 0.59 (from t0)
 
 
 @pytest.mark.parametrize("version", ["ros1", "ros2"])
