@@ -14,3 +14,7 @@ __all__ = ["CONTAMINATION_MODES", "corrupt_tracks", "ImuNoise", "SimSequence", "
            "planar_translation_trajectory", "pure_rotation_trajectory", "static_trajectory",
            "walking_trajectory", "EurocTrackWindow", "EurocWindowTruth", "euroc_frame_times", "euroc_stream",
            "euroc_window"]
+
+from .variants import LINK_MODES, ImuVariant, imu_variant, read_variant
+
+__all__ += ["LINK_MODES", "ImuVariant", "imu_variant", "read_variant"]

@@ -95,6 +95,10 @@ class TimeOffsetConfig:
     residual's minimum moves with the pixel noise (a bias growing as its square, several ms at
     0.5 px: tests/closed_form/test_time_offset.py), which the estimate's std does not show; a
     rig with a baseline fixes the scale and the estimate stays within ~1 ms.
+    acc_bias: search with the accelerometer bias in the closed form (the 9x9 model), whatever
+    ``init.acc_bias`` says: an unmodelled bias is absorbed by the offset (a synchronised rendered
+    stereo folder with EuRoC-like biases gave -4.75 ms at 17 sigma without it, within 0.4 ms with it:
+    tests/e2e/test_sensor_truth.py, scripts/sensor_truth_table.py).
     search: the range searched around the prior, s.  prior: a known offset, s (None: the
     calibration's ``timeshift_cam_imu``, 0 without one); the estimate is the total offset.
     min_shift (s) and significance (sigmas): an observable estimate replaces the prior only when it
@@ -103,6 +107,7 @@ class TimeOffsetConfig:
 
     estimate: bool = True
     single_camera: bool = False
+    acc_bias: bool = True
     search: tuple[float, float] = (-0.05, 0.05)
     prior: float | None = None
     min_shift: float = 0.001
@@ -111,6 +116,7 @@ class TimeOffsetConfig:
     def __post_init__(self):
         check_bool("init.time_offset.estimate", self.estimate)
         check_bool("init.time_offset.single_camera", self.single_camera)
+        check_bool("init.time_offset.acc_bias", self.acc_bias)
         lo, hi = (finite_scalar(f"init.time_offset.search[{i}]", v) for i, v in enumerate(self.search))
         if not lo < 0.0 < hi:
             raise InputError("init.time_offset.search", "[lo, hi] with lo < 0 < hi (s, around the prior)",

@@ -129,12 +129,14 @@ def shift_frames(frames, shift: float, imu: ImuData | None = None) -> list:
 
 
 def _window(imu, rig, frames, i0, n_frames, stride, shift) -> Window | None:
-    fr = frames[i0:i0 + (n_frames - 1) * stride + 1]
+    """The window of ``n_frames`` frames every ``stride``-th from ``frames[i0]`` (anchored at its start:
+    a shifted frame that leaves the IMU drops out at the end, the start stays), shifted by ``shift``."""
+    fr = frames[i0:i0 + (n_frames - 1) * stride + 1:stride]
     if shift:
         fr = shift_frames(fr, shift, imu)
         if len(fr) < 3:
             return None
-    return frames_window(imu, rig, fr, stride)
+    return frames_window(imu, rig, fr, 1)
 
 
 def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig = InitConfig(), *,
@@ -191,7 +193,8 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
             w0 = _window(imu, rig, frames, i0, sizes[0], stride, 0.0)
             if w0 is not None:
                 est = estimate_time_offset(w0, search=(prior + tc.search[0], prior + tc.search[1]), prior=prior,
-                                           acc_bias=config.acc_bias, gravity=gravity, gates=config.gates)
+                                           acc_bias=tc.acc_bias or config.acc_bias, gravity=gravity,
+                                           gates=config.gates)
                 memo[key] = est
         if est is not None and est.observable:
             delta = float(est.time_offset - prior)
