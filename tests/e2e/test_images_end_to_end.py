@@ -183,3 +183,35 @@ def test_a_missing_image_is_reported_from_the_front_end_process(tmp_path, capsys
                  "--set", "init.static_window=0.2"]) == 0  # 6 frames over 0.25 s: a static window of 0.2 s
     out = capsys.readouterr().out
     assert "skipped 1 frame" in out and victim.name in out
+
+
+def test_every_section_of_the_tree_reaches_its_stage(flight, tmp_path, capsys):
+    """--config / --set change what each command does, for each section of the one tree."""
+    # frontend, through visfm track --config: fewer tracks per frame
+    preset = tmp_path / "few_tracks.yaml"
+    preset.write_text("frontend:\n  max_tracks: 40\n")
+    counts = {}
+    for name, extra in (("default", []), ("preset", ["--config", str(preset)])):
+        csv = tmp_path / f"{name}.csv"
+        assert main(["track", str(flight), "--out", str(csv), "--quiet", *extra]) == 0
+        text = capsys.readouterr().out
+        counts[name] = int(text.split(" observations")[0].rsplit(", ", 1)[-1])
+    assert counts["preset"] < 0.6 * counts["default"], counts
+    assert "max_tracks: 40" in (tmp_path / "preset_config.yaml").read_text()
+    # init, through visfm init --set: the window the policy starts with
+    assert main(["init", str(flight), "--t0", "0.3", "--json", *SHORT]) == 0
+    short = _json(capsys)
+    assert main(["init", str(flight), "--t0", "0.3", "--json", *SHORT, "--set", "init.grow_frames=[]",
+                 "--set", "init.window_frames=8"]) == 0
+    eight = _json(capsys)
+    assert short["attempts"][0]["frames"] == 10 and eight["attempts"][0]["frames"] == 8
+    assert eight["frames"] == 8 and eight["v0_imu"] != short["v0_imu"]
+    # smoother, through visfm vio --set: the keyframe rule changes the run
+    runs = {}
+    for name, extra in (("default", []), ("kf", ["--set", "smoother.keyframes.parallax_deg=0.3",
+                                                 "--set", "smoother.keyframes.min_dt=0.05"])):
+        out = tmp_path / f"vio_{name}.txt"
+        assert main(["vio", str(flight), "--out", str(out), "--quiet", "--no-plots", *SHORT, *extra]) == 0
+        text = capsys.readouterr().out
+        runs[name] = int(text.split(" keyframes)")[0].rsplit("(", 1)[-1])
+    assert runs["kf"] > runs["default"], runs
