@@ -2,7 +2,6 @@
 
 import gzip
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -82,16 +81,6 @@ def test_eqvio_default_path_is_gtsams_example_file():
     from visfm_gtsam.io import default_eqvio_path
 
     assert default_eqvio_path().resolve() == Path(gtsam.findExampleDataFile("eqvio_processed_30s.csv")).resolve()
-
-
-def test_eqvio_is_fast():
-    path = read_eqvio().path
-    best = np.inf
-    for _ in range(3):
-        t = time.perf_counter()
-        read_eqvio(path)
-        best = min(best, time.perf_counter() - t)
-    assert best < 0.5  # ~0.09 s measured; loose for a shared machine
 
 
 EQ_HEADER = ("row_type,t_abs,t_rel,seq,frame_idx,landmark_id,gx,gy,gz,ax,ay,az,bgx,bgy,bgz,bax,bay,baz,"

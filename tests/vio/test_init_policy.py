@@ -99,7 +99,10 @@ def test_stream_estimates_and_applies_the_time_offset(offset):
     s = simulate_stream(np.random.default_rng(5), duration=5.0, sigma_px=0.5, imu_noise=NOISE)
     synced = [f for f in s.frames if f.t >= 0.1]
     cam_clock = shift_frames(synced, -offset)      # what an unsynchronised camera reports
-    cfg = VioConfig(init=InitConfig(**FAST))
+    # a 0.9 s window rotates too little for the offset search's default accelerometer-bias model (its
+    # verdict: "does not separate bias from gravity", prior kept); this stream's biases are small
+    # (0.1 m/s^2), so the search runs without the bias here
+    cfg = VioConfig(init=InitConfig(**FAST, time_offset=TimeOffsetConfig(acc_bias=False)))
     out = {}
     for name, frames in (("synced", synced), ("offset", cam_clock)):
         pipe = VioPipeline(s.rig, s.imu, cfg)
