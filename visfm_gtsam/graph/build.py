@@ -56,7 +56,7 @@ from ..lie import so3_exp
 from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, ImuData, Window
 
 __all__ = ["ImuNoiseModel", "GraphConfig", "WindowGraph", "build_graph", "gravity_aligned_rotation",
-           "preintegrate", "make_preintegration_params", "check_bool", "check_landmark_ids"]
+           "preintegrate", "make_preintegration_params", "scaled_imu_noise", "check_bool", "check_landmark_ids"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,9 @@ class GraphConfig:
     """Options of :func:`build_graph` (units: px, rad/s, m/s^2, m, rad).
 
     cauchy_k: Cauchy scale in units of the pixel sigma (None = plain Gaussian).
+    imu_noise_scale: factor on every value of ``imu`` (densities, random walks, integration
+    sigma): the preintegration covariance scales by its square (set by the noise estimate of
+    :func:`visfm_gtsam.graph.refine.refine`, see :mod:`visfm_gtsam.graph.noise`).
     estimate_gyro_bias / estimate_acc_bias: False holds that bias at the seed.
     include: optional boolean mask over the window's observations.
     """
@@ -104,11 +107,12 @@ class GraphConfig:
     min_parallax_deg: float = 0.0
     default_focal: float = DEFAULT_FOCAL_PX
     include: np.ndarray | None = None
+    imu_noise_scale: float = 1.0
 
     def __post_init__(self):
         finite_scalar("graph.min_parallax_deg", self.min_parallax_deg, nonneg=True)
-        for name in ("pixel_sigma", "gyro_bias_sigma", "acc_bias_sigma", "hold_sigma", "gauge_position_sigma",
-                     "gauge_yaw_sigma", "tilt_sigma", "default_focal"):
+        for name in ("pixel_sigma", "imu_noise_scale", "gyro_bias_sigma", "acc_bias_sigma", "hold_sigma",
+                     "gauge_position_sigma", "gauge_yaw_sigma", "tilt_sigma", "default_focal"):
             finite_scalar(f"graph.{name}", getattr(self, name), positive=True)
         finite_scalar("graph.cauchy_k", self.cauchy_k, positive=True, allow_none=True)
         check_int("graph.min_track_length", self.min_track_length, minimum=2)
@@ -179,6 +183,15 @@ def projection_noises(rig, pixel_sigma: float, cauchy_k: float | None, default_f
         out.append(base if cauchy_k is None else
                    gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy.Create(cauchy_k), base))
     return out
+
+
+def scaled_imu_noise(noise: ImuNoiseModel, scale: float) -> ImuNoiseModel:
+    """``noise`` with every value multiplied by ``scale`` (covariances by its square)."""
+    if scale == 1.0:
+        return noise
+    return ImuNoiseModel(**{f: scale * getattr(noise, f) for f in ("gyro_noise_density", "acc_noise_density",
+                                                                  "gyro_random_walk", "acc_random_walk",
+                                                                  "integration_sigma")})
 
 
 def make_preintegration_params(noise: ImuNoiseModel, gravity: float) -> gtsam.PreintegrationCombinedParams:
@@ -375,7 +388,7 @@ def build_graph(window: Window, seed: ClosedFormResult, config: GraphConfig = Gr
         values.insert(V(i), v_w[i])
         values.insert(B(i), bias0)
     # IMU factors
-    params = make_preintegration_params(config.imu, gamma)
+    params = make_preintegration_params(scaled_imu_noise(config.imu, config.imu_noise_scale), gamma)
     for i in range(K - 1):
         pim = preintegrate(window.imu, float(kf_times[i]), float(kf_times[i + 1]), params, bias0)
         graph.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pim))

@@ -9,7 +9,11 @@
 3. The refined state is reported in the closed form's conventions: the RCS is
    the *refined* IMU frame at t0, so v0 = R_wb0^T V(0), g0 = R_wb0^T g_W, points
    R_wb0^T (L_j - p_wb0).
-4. ``gtsam.Marginals`` gives the covariances of the first and last keyframe's
+4. Optionally (``noise_passes``), the pixel sigma and the IMU noise scale are
+   estimated from the residuals at the solution (:mod:`.noise`), the graph is
+   rebuilt with them and LM continues from the solution; repeated
+   ``noise_passes`` times.
+5. ``gtsam.Marginals`` gives the covariances of the first and last keyframe's
    pose, velocity and bias (also used by the drop-in export).
 """
 
@@ -17,7 +21,7 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
@@ -28,6 +32,7 @@ from ..errors import InputError
 from ..metrics import gravity_error_deg, point_errors, velocity_error
 from ..types import ClosedFormResult, Status, Window
 from .build import GraphConfig, WindowGraph, build_graph
+from .noise import NoiseEstimate, estimate_noise
 
 #: what gtsam's Python bindings raise (std::runtime_error and gtsam's own exceptions, std::out_of_range,
 #: std::invalid_argument); caught around every optimiser / marginals call and turned into a status
@@ -59,6 +64,20 @@ class RefineConfig:
     than state_tol m/s, the gravity direction by less than state_tol rad and the
     biases by less than state_tol (their units) -- the initial state has
     settled even if far, weakly constrained landmarks keep creeping (None: off).
+
+    noise_passes: after LM converges, estimate the window's pixel sigma and IMU
+    noise scale from its residuals (:func:`.noise.estimate_noise`), rebuild the
+    graph with them and continue LM from the solution, at most this many times
+    (0: the graph's configured noise throughout); it stops early when an
+    estimate is within ``noise_tol`` (relative) of the levels the graph has.
+    The estimate is a fixed-point iteration: giving the IMU less weight raises
+    its redundancy and its residuals, so one pass falls short (measured on
+    EuRoC V1_02: IMU scale 3.8, 5.3, 6.0 after 1, 2, 3 passes).  The marginals
+    use the final graph.  pixel_sigma_bounds (px) and imu_scale_bounds (factor on the
+    configured IMU noise) clip the estimates: the IMU never more confident than
+    its configured model (lower bound 1); pixels within 0.1-5 px (below 0.1 px
+    a near-exact fit would make the Cauchy scale vanish; above 5 px a window is
+    dominated by mistracks and the Cauchy loss must still reject them).
     """
 
     graph: GraphConfig = field(default_factory=GraphConfig)
@@ -68,6 +87,10 @@ class RefineConfig:
     lambda_initial: float = 1e-5
     compute_marginals: bool = True
     state_tol: float | None = 1e-4
+    noise_passes: int = 0
+    noise_tol: float = 0.05
+    pixel_sigma_bounds: tuple[float, float] = (0.1, 5.0)
+    imu_scale_bounds: tuple[float, float] = (1.0, 20.0)
 
     def __post_init__(self):
         if not isinstance(self.graph, GraphConfig):
@@ -77,6 +100,12 @@ class RefineConfig:
             finite_scalar(f"refine.{name}", getattr(self, name), positive=True)
         finite_scalar("refine.state_tol", self.state_tol, positive=True, allow_none=True)
         check_bool("refine.compute_marginals", self.compute_marginals)
+        check_int("refine.noise_passes", self.noise_passes, minimum=0)
+        finite_scalar("refine.noise_tol", self.noise_tol, positive=True)
+        for name in ("pixel_sigma_bounds", "imu_scale_bounds"):
+            b = float_array(f"refine.{name}", getattr(self, name), (2,))
+            if not 0 < b[0] <= b[1]:
+                raise InputError(f"refine.{name}", "(low, high) with 0 < low <= high", repr(getattr(self, name)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,7 +137,13 @@ class RefineResult:
 
     cov_pose0 (6x6, rotation then translation, body tangent), cov_velocity0
     (3x3, world), cov_bias0 (6x6, acc then gyro); the same for the last keyframe
-    (``*_last``).  NaN matrices when marginals were not computed or failed.
+    (``*_last``); cov_v0_rcs (3x3): the covariance of ``v0`` itself (RCS: the world
+    velocity rotated into the IMU frame at t0, the uncertain tilt included, from the
+    joint marginal of X(0) and V(0)).  NaN matrices when marginals were not computed
+    or failed.
+    pixel_sigma (px) and imu_noise_scale: the noise levels of the final graph
+    (the configured ones, or the last estimate with ``noise_passes``); noise:
+    that last :class:`~visfm_gtsam.graph.noise.NoiseEstimate` (None without).
     """
 
     v0: np.ndarray
@@ -135,6 +170,10 @@ class RefineResult:
     cov_velocity_last: np.ndarray
     cov_bias_last: np.ndarray
     elapsed: float
+    pixel_sigma: float = float("nan")
+    imu_noise_scale: float = float("nan")
+    noise: NoiseEstimate | None = None
+    cov_v0_rcs: np.ndarray = field(default_factory=lambda: np.full((3, 3), np.nan))
 
     @property
     def keyframe_times(self) -> np.ndarray:
@@ -204,21 +243,35 @@ def _cov_problem(c: np.ndarray) -> str:
     return ""
 
 
+def _v0_rcs_covariance(joint: np.ndarray, values: gtsam.Values) -> np.ndarray:
+    """Covariance (3, 3) of v0 = R_wb0^T V(0) in the refined RCS from the joint marginal of (X(0), V(0))
+    (9 x 9: pose tangent, rotation first, then velocity): R_wb0 -> R_wb0 Exp(d) moves v0 by [v0]x d."""
+    R = values.atPose3(X(0)).rotation().matrix()
+    v0 = R.T @ values.atVector(V(0))
+    J = np.zeros((3, 9))
+    J[:, :3] = np.array([[0.0, -v0[2], v0[1]], [v0[2], 0.0, -v0[0]], [-v0[1], v0[0], 0.0]])
+    J[:, 6:] = R.T
+    return J @ joint @ J.T
+
+
 def _marginals(graph, values, K):
+    """[cov X(0), V(0), B(0), X(K-1), V(K-1), B(K-1), cov of v0 in the RCS] and "" , or NaN matrices and why."""
     nan6, nan3 = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
+    nans = [nan6, nan3, nan6] * 2 + [nan3]
     try:
         m = gtsam.Marginals(graph, values)
         out = []
         for i in (0, K - 1):
             out += [m.marginalCovariance(X(i)), m.marginalCovariance(V(i)), m.marginalCovariance(B(i))]
+        joint = m.jointMarginalCovariance(gtsam.KeyVector([X(0), V(0)])).fullMatrix()
     except GTSAM_ERRORS as exc:
-        return [nan6, nan3, nan6] * 2, f"marginals failed (the refined system is singular): {gtsam_reason(exc)}"
-    out = [np.asarray(c, dtype=float) for c in out]
-    names = [f"{v}({i})" for i in (0, K - 1) for v in ("X", "V", "B")]
+        return nans, f"marginals failed (the refined system is singular): {gtsam_reason(exc)}"
+    out = [np.asarray(c, dtype=float) for c in out] + [_v0_rcs_covariance(np.asarray(joint, dtype=float), values)]
+    names = [f"{v}({i})" for i in (0, K - 1) for v in ("X", "V", "B")] + ["v0 (RCS)"]
     for name, c in zip(names, out):
         why = _cov_problem(c)
         if why:
-            return [nan6, nan3, nan6] * 2, f"marginal covariance of {name} is {why}"
+            return nans, f"marginal covariance of {name} is {why}"
     return out, ""
 
 
@@ -251,6 +304,37 @@ def _settled(trace, tol) -> bool:
     dg = float(np.arccos(np.clip(a.g0 @ b.g0 / (np.linalg.norm(a.g0) * np.linalg.norm(b.g0)), -1.0, 1.0)))
     return bool(np.linalg.norm(a.v0 - b.v0) < tol and dg < tol and np.linalg.norm(a.acc_bias - b.acc_bias) < tol
                 and np.linalg.norm(a.gyro_bias - b.gyro_bias) < tol)
+
+
+def _iterate(opt, params, config: RefineConfig, wg: WindowGraph, truth, trace: list, t_opt: float, values=None):
+    """Step ``opt`` until convergence (``checkConvergence`` or the settled state), at most
+    ``config.max_iterations`` times, appending one record per step to ``trace`` (numbered on from its
+    end).  Returns (values, status, reason, converged); ``values`` (the start) is returned if no step
+    succeeded."""
+    values = wg.values if values is None else values
+    status, reason, converged = Status.OK, "", False
+    it0 = len(trace) - 1
+    for it in range(1, config.max_iterations + 1):
+        try:
+            e_before = opt.error()
+            opt.iterate()
+            e_after = opt.error()
+            values = gtsam.Values(opt.values())
+            lam = opt.lambda_()
+            done = gtsam.checkConvergence(params, e_before, e_after)
+        except GTSAM_ERRORS as exc:
+            status, reason = Status.NUMERICAL_FAILURE, f"gtsam: {gtsam_reason(exc)}"
+            break
+        trace.append(_record(it0 + it, e_after, lam, time.perf_counter() - t_opt, values, wg, truth))
+        if done or _settled(trace, config.state_tol):
+            converged = True
+            break
+    if status is Status.OK:
+        if config.max_iterations == 0:
+            converged = True
+        elif not converged:
+            status, reason = Status.NOT_CONVERGED, f"no convergence in {config.max_iterations} iterations"
+    return values, status, reason, converged
 
 
 def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = RefineConfig(), truth=None) -> RefineResult:
@@ -306,29 +390,30 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
     except GTSAM_ERRORS as exc:
         status, reason = Status.NUMERICAL_FAILURE, f"gtsam: {gtsam_reason(exc)}"
         trace.append(_record(0, float("nan"), float("nan"), 0.0, wg.values, wg, truth))
+    gcfg, noise = config.graph, None
     if opt is not None:
         t_opt = time.perf_counter()
         trace.append(_record(0, e0, lam0, 0.0, wg.values, wg, truth))
-        for it in range(1, config.max_iterations + 1):
+        values, status, reason, converged = _iterate(opt, params, config, wg, truth, trace, t_opt)
+        for _ in range(config.noise_passes):
+            if status is not Status.OK:
+                break
             try:
-                e_before = opt.error()
-                opt.iterate()
-                e_after = opt.error()
-                values = gtsam.Values(opt.values())
-                lam = opt.lambda_()
-                done = gtsam.checkConvergence(params, e_before, e_after)
+                noise = estimate_noise(window, wg, values, gcfg, config.pixel_sigma_bounds, config.imu_scale_bounds)
+            except (*GTSAM_ERRORS, np.linalg.LinAlgError):
+                noise = None  # a singular system: the marginals below report it (and name the landmark)
+                break
+            if (abs(noise.pixel_sigma / gcfg.pixel_sigma - 1.0) <= config.noise_tol
+                    and abs(noise.imu_scale / gcfg.imu_noise_scale - 1.0) <= config.noise_tol):
+                break  # the graph's noise levels are what its residuals say
+            gcfg = replace(gcfg, pixel_sigma=noise.pixel_sigma, imu_noise_scale=noise.imu_scale)
+            wg = build_graph(window, seed, gcfg)  # same keys and observations, new noise models
+            try:
+                opt = gtsam.LevenbergMarquardtOptimizer(wg.graph, values, params)
             except GTSAM_ERRORS as exc:
                 status, reason = Status.NUMERICAL_FAILURE, f"gtsam: {gtsam_reason(exc)}"
                 break
-            trace.append(_record(it, e_after, lam, time.perf_counter() - t_opt, values, wg, truth))
-            if done or _settled(trace, config.state_tol):
-                converged = True
-                break
-        if status is Status.OK:
-            if config.max_iterations == 0:
-                converged = True
-            elif not converged:
-                status, reason = Status.NOT_CONVERGED, f"no convergence in {config.max_iterations} iterations"
+            values, status, reason, converged = _iterate(opt, params, config, wg, truth, trace, t_opt, values)
     final = trace[-1]
     if not _state_finite(final):
         status, reason = Status.NUMERICAL_FAILURE, reason or "non-finite refined state"
@@ -338,11 +423,13 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
         if why:
             status, reason = Status.NUMERICAL_FAILURE, why
     else:
-        covs = [np.full((6, 6), np.nan), np.full((3, 3), np.nan), np.full((6, 6), np.nan)] * 2
+        nan6, nan3 = np.full((6, 6), np.nan), np.full((3, 3), np.nan)
+        covs = [nan6, nan3, nan6] * 2 + [nan3]
     return RefineResult(
         v0=final.v0, g0=final.g0, acc_bias=final.acc_bias, gyro_bias=final.gyro_bias, point_ids=wg.point_ids,
         points=final.points, trace=trace, iterations=len(trace) - 1, converged=converged,
         ok=status is Status.OK, status=status, reason=reason, graph=wg.graph, values=values, window_graph=wg,
         seed=seed, t0=float(window.t0), cov_pose0=covs[0], cov_velocity0=covs[1], cov_bias0=covs[2],
-        cov_pose_last=covs[3], cov_velocity_last=covs[4], cov_bias_last=covs[5],
-        elapsed=time.perf_counter() - t_start)
+        cov_pose_last=covs[3], cov_velocity_last=covs[4], cov_bias_last=covs[5], cov_v0_rcs=covs[6],
+        elapsed=time.perf_counter() - t_start, pixel_sigma=float(gcfg.pixel_sigma),
+        imu_noise_scale=float(gcfg.imu_noise_scale), noise=noise)

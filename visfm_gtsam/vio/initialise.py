@@ -41,8 +41,11 @@ __all__ = ["INIT_REFINE", "InitOutcome", "initialise_window", "frames_window", "
 #: LM settings of an initialisation window (the policy's, ``visfm init``'s and
 #: :func:`initialise_window`'s default): :class:`RefineConfig`'s own defaults (they
 #: converge on real windows, see its docstring), with landmarks of >= 3
-#: observations and >= 1 deg parallax only.
-INIT_REFINE = RefineConfig(graph=GraphConfig(min_track_length=3, min_parallax_deg=1.0))
+#: observations and >= 1 deg parallax only, and the window's pixel sigma and IMU
+#: noise scale estimated from its residuals (up to 3 passes, see
+#: :mod:`visfm_gtsam.graph.noise`): with the configured 1 px and the IMU's
+#: datasheet noise the marginals were 3-4x too confident on EuRoC (docs/consistency.md).
+INIT_REFINE = RefineConfig(graph=GraphConfig(min_track_length=3, min_parallax_deg=1.0), noise_passes=3)
 
 
 def frames_window(imu: ImuData, rig: Rig, frames: list, stride: int) -> Window | None:
@@ -87,11 +90,12 @@ class InitOutcome:
 
     @property
     def velocity_std(self) -> float:
-        """sqrt(trace) of LM's marginal covariance of v0, m/s (inf without LM)."""
+        """sqrt(trace) of LM's marginal covariance of v0 (IMU frame at t0, ``RefineResult.cov_v0_rcs``:
+        the world velocity's covariance with the tilt's share), m/s (inf without LM)."""
         rr = self.refine
-        if rr is None or not np.all(np.isfinite(rr.cov_velocity0)):
+        if rr is None or not np.all(np.isfinite(rr.cov_v0_rcs)):
             return float("inf")
-        return float(np.sqrt(np.trace(rr.cov_velocity0)))
+        return float(np.sqrt(np.trace(rr.cov_v0_rcs)))
 
 
 def tilt_std_deg(rr) -> float:
