@@ -14,11 +14,12 @@ import numpy as np
 from .._checks import check_bool, check_int, describe, finite_scalar, float_array
 from ..closed_form import QualityGates
 from ..errors import InputError
+from ..graph.refine import RefineConfig
 from ..recording import Recording, load_recording
 from ..types import ImuData
-from ..vio.initialise import INIT_REFINE, frames_window, initialise_window
+from ..vio.initialise import INIT_REFINE, InitOutcome, frames_window, initialise_window
 
-__all__ = ["InitDefaults", "init_at"]
+__all__ = ["InitDefaults", "InitRun", "init_at", "init_json", "run_init"]
 
 
 @dataclass(frozen=True)
@@ -36,11 +37,44 @@ class InitDefaults:
     max_tilt_std_deg: float = 0.15
 
 
+@dataclass(frozen=True, eq=False)
+class InitRun:
+    """What :func:`run_init` decided: the returned window's :class:`InitOutcome` (its ``refine`` holds
+    LM's marginals), its size ``frames`` at ``stride``, the ``solver``, ``attempts`` (one dict per window tried),
+    ``elapsed`` s over all attempts, the ``recording`` and the known accelerometer bias removed from the
+    IMU (None when estimated)."""
+
+    outcome: InitOutcome
+    frames: int
+    stride: int
+    solver: str
+    attempts: list
+    elapsed: float
+    recording: Recording
+    known_acc_bias: np.ndarray | None
+
+
 def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = None, solver: str = "p2o",
             do_refine: bool = True, recording=None, known_acc_bias=None, gates: QualityGates | None = None,
             acc_bias: bool = False, grow=InitDefaults.grow, max_tilt_std_deg: float = InitDefaults.max_tilt_std_deg,
-            tracks: str = "auto", calib=None, imu_calib=None) -> dict:
-    """``visfm init``: initialise on the window starting at the first frame at or after t0.
+            tracks: str = "auto", calib=None, imu_calib=None, refine_config: RefineConfig | None = None) -> dict:
+    """``visfm init``: :func:`run_init` as the CLI's JSON-ready dict (the arguments are :func:`run_init`'s).
+
+    Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu, g0_imu, acc_bias,
+    gyro_bias, iterations, solver; plus details, among them ``tracks``: where the tracks came from).
+    """
+    run = run_init(data, t0, frames=frames, stride=stride, solver=solver, do_refine=do_refine, recording=recording,
+                   known_acc_bias=known_acc_bias, gates=gates, acc_bias=acc_bias, grow=grow,
+                   max_tilt_std_deg=max_tilt_std_deg, tracks=tracks, calib=calib, imu_calib=imu_calib,
+                   refine_config=refine_config)
+    return init_json(run)
+
+
+def run_init(data, t0: float, *, frames: int | None = None, stride: int | None = None, solver: str = "p2o",
+             do_refine: bool = True, recording=None, known_acc_bias=None, gates: QualityGates | None = None,
+             acc_bias: bool = False, grow=InitDefaults.grow, max_tilt_std_deg: float = InitDefaults.max_tilt_std_deg,
+             tracks: str = "auto", calib=None, imu_calib=None, refine_config: RefineConfig | None = None) -> InitRun:
+    """Initialise on the window starting at the first frame at or after t0 (what ``visfm init`` runs).
 
     frames / stride: the first window (None: :class:`InitDefaults`, shortened to fit short data).
     grow: window sizes (frames, same stride) tried in turn after ``frames`` while the window is
@@ -55,8 +89,9 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     run, a calibration); it is removed from the IMU and held in LM.
     tracks, calib, imu_calib: how to load ``data`` (:func:`visfm_gtsam.recording.load_recording`);
     ignored with ``recording``.
-    Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu, g0_imu, acc_bias,
-    gyro_bias, iterations, solver; plus details, among them ``tracks``: where the tracks came from).
+    refine_config: LM settings (default :data:`INIT_REFINE`, which estimates each window's pixel sigma
+    and IMU noise scale; a longer window tried after an accepted one starts from its estimate).
+    Returns an :class:`InitRun`; :func:`init_at` formats it as the CLI's JSON object.
     """
     defaults = frames is None and stride is None
     frames = InitDefaults.frames if frames is None else frames
@@ -92,7 +127,9 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
                          f"(last start {rec.frames[len(rec.frames) - 1 - span].t:.2f} s)", f"{t0!r}")
     imu = rec.imu
-    refine_config = INIT_REFINE
+    if refine_config is not None and not isinstance(refine_config, RefineConfig):
+        raise InputError("refine_config", "None or a RefineConfig", describe(refine_config))
+    refine_config = INIT_REFINE if refine_config is None else refine_config
     ba = None
     if known_acc_bias is not None:
         ba = float_array("--acc-bias", known_acc_bias, (3,))
@@ -124,7 +161,18 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
             best = (out, n_frames)
         if out.ok and (not do_refine or tilt <= max_tilt):
             break
+        if out.ok and out.refine.noise is not None:
+            # the next, longer window (same start) starts from this window's estimated noise levels
+            refine_config = dataclasses.replace(refine_config, graph=dataclasses.replace(
+                refine_config.graph, pixel_sigma=out.refine.pixel_sigma, imu_noise_scale=out.refine.imu_noise_scale))
     out, n_frames = best if best is not None else first
+    return InitRun(outcome=out, frames=n_frames, stride=stride, solver=solver, attempts=attempts, elapsed=elapsed,
+                   recording=rec, known_acc_bias=ba)
+
+
+def init_json(run: InitRun) -> dict:
+    """The CLI's JSON object of an :class:`InitRun` (keys: see :func:`init_at`)."""
+    out, n_frames, rec, ba = run.outcome, run.frames, run.recording, run.known_acc_bias
     window = out.window
     cf = out.closed_form
 
@@ -137,15 +185,17 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         "v0_imu": vec(out.v0), "g0_imu": vec(out.g0),
         "acc_bias": vec(out.acc_bias if ba is None else out.acc_bias + ba), "gyro_bias": vec(out.gyro_bias),
         "acc_bias_known": ba is not None,
-        "iterations": out.iterations, "solver": solver, "refined": out.refine is not None,
+        "iterations": out.iterations, "solver": run.solver, "refined": out.refine is not None,
         "tracks": rec.tracks,
-        "frames": n_frames, "stride": stride, "window_s": float(window.t_end - window.t0),
+        "frames": n_frames, "stride": run.stride, "window_s": float(window.t_end - window.t0),
         "n_observations": len(window.obs), "n_points": int(cf.diagnostics.n_points),
         "n_dropped_tracks": out.n_dropped_tracks,
         "tilt_std_deg": tilt if np.isfinite(tilt) else None,
         "velocity_std": out.velocity_std if np.isfinite(out.velocity_std) else None,
-        "attempts": attempts,
-        "elapsed_ms": elapsed * 1e3,
+        "pixel_sigma": float(out.refine.pixel_sigma) if out.refine is not None else None,
+        "imu_noise_scale": float(out.refine.imu_noise_scale) if out.refine is not None else None,
+        "attempts": run.attempts,
+        "elapsed_ms": run.elapsed * 1e3,
         "closed_form": {"status": str(cf.status), "reason": cf.reason, "v0_imu": vec(cf.v0), "g0_imu": vec(cf.g0),
                         "cond": float(cf.diagnostics.cond), "parallax_deg": float(cf.diagnostics.parallax_deg)},
     }
