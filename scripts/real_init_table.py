@@ -16,7 +16,10 @@ Two tables:
 Velocity error: |v0 - v0_ref| in the IMU frame at t0, m/s; gravity error: the
 angle between the estimated and the reference gravity direction, deg.
 
-    python scripts/real_init_table.py [--no-grow] [--skip-v101] [--skip-v102]
+``--configured-noise``: LM with the graph's configured noise (1 px, the IMU's
+datasheet values) instead of the noise levels estimated per window.
+
+    python scripts/real_init_table.py [--no-grow] [--configured-noise] [--skip-v101] [--skip-v102]
 """
 
 from __future__ import annotations
@@ -24,11 +27,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from visfm_gtsam.cli.init import init_at
+from visfm_gtsam.vio.initialise import INIT_REFINE
 from visfm_gtsam.lie import angle_between
 from visfm_gtsam.recording import Recording, load_recording
 from visfm_gtsam.types import Frame, Rig
@@ -39,8 +44,9 @@ V102 = Path(__file__).resolve().parents[1] / "tests" / "data" / "euroc_v102_imu_
 
 
 def _table(rec, times, ref, kw) -> list:
-    print("| T s | status | window s | dropped tracks | tilt std deg | v err m/s | g err deg | ms |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| T s | status | window s | dropped tracks | px | IMU x | tilt std deg | v std m/s | v err m/s | g err deg "
+          "| ms |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for T in times:
         t = time.perf_counter()
@@ -49,9 +55,12 @@ def _table(rec, times, ref, kw) -> list:
         v_ref, g_ref = ref(r["t0"])
         dv = float(np.linalg.norm(np.asarray(r["v0_imu"]) - v_ref))
         dg = float(np.degrees(angle_between(np.asarray(r["g0_imu"]), g_ref)))
-        ts = r["tilt_std_deg"]
+        ts, vs = r["tilt_std_deg"], r["velocity_std"]
+        px, sc = r["pixel_sigma"], r["imu_noise_scale"]
         print(f"| {T:g} | {r['status']} | {r['window_s']:.2f} | {r['n_dropped_tracks']} | "
-              f"{'-' if ts is None else f'{ts:.2f}'} | {dv:.3f} | {dg:.2f} | {ms:.0f} |")
+              f"{'-' if px is None else f'{px:.2f}'} | {'-' if sc is None else f'{sc:.1f}'} | "
+              f"{'-' if ts is None else f'{ts:.2f}'} | {'-' if vs is None else f'{vs:.3f}'} | {dv:.3f} | {dg:.2f} | "
+              f"{ms:.0f} |")
         rows.append((r["status"] == "ok", dv, dg))
     ok = [r for r in rows if r[0]]
     dv = np.array([r[1] for r in ok])
@@ -96,10 +105,14 @@ def v102(kw) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--no-grow", action="store_true", help="only the first (2.1 s) window, as visfm init --no-grow")
+    ap.add_argument("--configured-noise", action="store_true",
+                    help="the graph's configured noise throughout (no per-window estimate)")
     ap.add_argument("--skip-v101", action="store_true")
     ap.add_argument("--skip-v102", action="store_true")
     args = ap.parse_args(argv)
     kw = {"grow": ()} if args.no_grow else {}
+    if args.configured_noise:
+        kw["refine_config"] = replace(INIT_REFINE, noise_passes=0)
     if not args.skip_v101:
         v101(kw)
     if not args.skip_v102:
