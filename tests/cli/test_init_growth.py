@@ -23,11 +23,11 @@ def test_cheirality_recovery_drops_tracks(rec):
 
 def test_growth_accepts_the_takeoff_window(rec):
     # T = 6 s (take-off): the 2.1 s window is refused (cheirality: a wrong gyroscope bias, not a few
-    # tracks); the 6 s window is accepted with tilt std 0.11 deg (measured)
+    # tracks); the 6 s window is accepted with tilt std 0.19 deg (measured, noise estimated per window)
     assert init_at(None, 6.0, recording=rec, grow=())["status"] == "cheirality"
     r = init_at(None, 6.0, recording=rec)
     assert r["status"] == "ok" and r["window_s"] > 2.5 and r["attempts"][0]["status"] == "cheirality"
-    assert r["tilt_std_deg"] is not None and r["tilt_std_deg"] < 0.3  # measured 0.11
+    assert r["tilt_std_deg"] is not None and r["tilt_std_deg"] < 0.48  # measured 0.19
     assert np.linalg.norm(r["g0_imu"]) == pytest.approx(9.81)
 
 

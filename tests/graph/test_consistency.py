@@ -20,6 +20,7 @@ from scipy.stats import binom
 from visfm_gtsam import Observations, Window, solve_p2o
 from visfm_gtsam.graph import refine
 from visfm_gtsam.graph.build import GraphConfig
+from visfm_gtsam.graph.noise import DRIFT_CORRELATION
 from visfm_gtsam.sim import ImuNoise, SimSequence, make_rig, walking_trajectory
 from visfm_gtsam.vio.initialise import INIT_REFINE
 
@@ -146,13 +147,15 @@ def test_ignoring_the_pixel_noise_of_the_data_is_inconsistent(pixel_case):
         _check_consistent(rows, np.random.default_rng(1))
 
 
-def test_correlated_track_noise_is_measured_and_stays_consistent():
+def test_correlated_track_residuals_keep_the_configured_pixel_sigma():
     # AR(1) pixel noise along the tracks (0.5 px, correlation 0.7 between consecutive keyframes): the
-    # residuals' correlation is reported (measured 0.50-0.57) and the white-noise estimate (median 0.44 px)
-    # stays consistent (tilt 0.80, velocity 0.83; 10 and 9 of 10 inside)
+    # residuals' correlation (measured 0.51-0.57) marks a tracker's drift, whose level the residuals
+    # understate, so the pixel sigma stays at the configured 1 px (conservative here: tilt 0.29, velocity
+    # 0.39, all 10 inside; the residual level alone, 0.44 px, would be consistent for this stationary noise)
     rows = [_errors(sw, INIT_REFINE) for sw in _windows(0.5, n=10, seed=2, track_rho=0.7)]
-    assert min(r[4].noise.track_correlation for r in rows) > 0.3
-    _check_consistent(rows, np.random.default_rng(3))
+    assert min(r[4].noise.track_correlation for r in rows) > DRIFT_CORRELATION
+    assert min(r[4].pixel_sigma for r in rows) >= INIT_REFINE.correlated_pixel_floor
+    assert all(r[0] @ np.linalg.pinv(r[1], hermitian=True) @ r[0] <= CHI2_95[2] for r in rows)
 
 
 def test_imu_noisier_than_its_model_is_found():

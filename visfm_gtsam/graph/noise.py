@@ -28,14 +28,19 @@ estimation and hypothesis testing in linear models", 1999):
    enough; r_vis = n_vis - (p - t_IMU - t_prior).  Pixel sigma:
    sigma_mad sqrt(n_vis / r_vis) (the residuals' lost degrees of freedom).
    The lag-one correlation rho of the residuals along the tracks (consecutive
-   keyframes of one point in one camera) is reported, not used: -0.1 to 0.1
-   on independent synthetic noise and the V1_02 tracks, 0.4-0.65 on the image
-   front end (rendered), 0.5-0.75 on the EuRoC V1_01 tracks, where a tracker's
-   error drifts along a track.  Inflating sigma by sqrt((1 + rho) / (1 - rho))
-   (the variance of a mean of AR(1) samples) made synthetic windows with AR(1)
-   track noise over-conservative (median |e|/std 0.38 / 0.48 against 0.80 /
-   0.83 without), so it is not a model of what the correlation does to the
-   state (docs/consistency.md).
+   keyframes of one point in one camera): -0.1 to 0.1 on independent noise
+   (synthetic, the V1_02 tracks), 0.4-0.65 on the image front end (rendered
+   sequences) and 0.5-0.8 on the EuRoC V1_01 tracks, where a tracker's error
+   drifts along a track (KLT on a rendered sequence against the true
+   projections: 0.15 px rms one frame apart, 1 px ten frames apart, 3 px
+   twenty).  The fit absorbs most of a drift, so the residuals' level
+   understates it: above :data:`DRIFT_CORRELATION` the pixel sigma is kept at
+   least at the configured tracker noise (``correlated_pixel_floor``; measured
+   on two rendered sequences: the residual level, 0.16-0.23 px, gave velocity
+   median |e|/std 1.5-1.6, the configured 1 px 0.84-1.20).  Inflating sigma by
+   sqrt((1 + rho) / (1 - rho)) (the variance of a mean of AR(1) samples) is no
+   model of it: it made synthetic windows with stationary AR(1) track noise
+   over-conservative (median |e|/std 0.38 / 0.48 against 0.80 / 0.83 without).
 4. IMU: weighting the IMU factors by beta (noise scale s / sqrt(beta)), with the
    images at that pixel sigma, the linearised window's optimum, its IMU
    residual E(beta) and redundancy r(beta) are closed forms in the generalized
@@ -75,7 +80,7 @@ from scipy.linalg import cho_factor, eigh, solve_triangular
 
 from .build import GraphConfig, WindowGraph
 
-__all__ = ["NoiseEstimate", "estimate_noise", "MIN_IMU_REDUNDANCY"]
+__all__ = ["NoiseEstimate", "estimate_noise", "MIN_IMU_REDUNDANCY", "DRIFT_CORRELATION"]
 
 _DIM = {"x": 6, "v": 3, "b": 6, "l": 3}
 
@@ -85,6 +90,9 @@ MIN_IMU_REDUNDANCY = 10.0
 LR_CRITICAL = 3.841
 #: upper clip of the reported track correlation of the pixel residuals
 MAX_TRACK_CORRELATION = 0.99
+#: track correlation of the pixel residuals above which they are taken for a tracker's drift (independent
+#: noise: -0.1 to 0.1 at these windows' fits; the image front ends: 0.4-0.8)
+DRIFT_CORRELATION = 0.3
 
 
 @dataclass(frozen=True)
@@ -179,8 +187,12 @@ def _track_correlation(window, wg: WindowGraph, px: np.ndarray, inlier: np.ndarr
 
 
 def estimate_noise(window, wg: WindowGraph, values: gtsam.Values, config: GraphConfig,
-                   pixel_sigma_bounds=(0.1, 5.0), imu_scale_bounds=(1.0, 20.0)) -> NoiseEstimate:
+                   pixel_sigma_bounds=(0.1, 5.0), imu_scale_bounds=(1.0, 20.0),
+                   correlated_pixel_floor: float | None = None) -> NoiseEstimate:
     """Pixel sigma (px) and IMU noise scale of ``window`` at ``values`` (see the module doc).
+
+    correlated_pixel_floor (px): the lower bound of the pixel sigma when the residuals are correlated
+    along the tracks (track correlation above :data:`DRIFT_CORRELATION`; None: no such bound).
 
     wg: the window's graph, built with ``config`` (its factor layout: the IMU factors, the gauge and
     bias priors, then one projection factor per kept observation in observation order).  The IMU scale
@@ -257,6 +269,8 @@ def estimate_noise(window, wg: WindowGraph, values: gtsam.Values, config: GraphC
     r_imu = n_imu - t_imu
     sigma_raw = sigma_mad * np.sqrt(n_vis / r_vis) if r_vis > 0 else float("nan")
     lo, hi = pixel_sigma_bounds
+    if correlated_pixel_floor is not None and rho > DRIFT_CORRELATION:
+        lo = min(max(lo, correlated_pixel_floor), hi)
     sigma = float(np.clip(sigma_raw, lo, hi)) if np.isfinite(sigma_raw) else float(config.pixel_sigma)
     # 3. IMU fixed point with the images at the estimated pixel sigma: S(beta) = S_rest + beta S_imu,
     # generalized eigenvectors of (S_imu, S(1)) by S(1) = L L^T, L^-1 S_imu L^-T = W diag(mu) W^T

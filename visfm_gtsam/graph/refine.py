@@ -70,14 +70,20 @@ class RefineConfig:
     graph with them and continue LM from the solution, at most this many times
     (0: the graph's configured noise throughout); it stops early when an
     estimate is within ``noise_tol`` (relative) of the levels the graph has.
-    The estimate is a fixed-point iteration: giving the IMU less weight raises
-    its redundancy and its residuals, so one pass falls short (measured on
-    EuRoC V1_02: IMU scale 3.8, 5.3, 6.0 after 1, 2, 3 passes).  The marginals
-    use the final graph.  pixel_sigma_bounds (px) and imu_scale_bounds (factor on the
+    Each estimate solves the IMU's variance component on the linearised window
+    (REML); the pixel sigma and the nonlinearity leave a correction for the
+    next pass (measured on EuRoC V1_02, 2.1 s windows at T = 6 and 10 s: IMU
+    scale 6.0 and 5.8 from the datasheet solution, 6.9 and 6.5 after one
+    re-solve, where the plain variance factor chi2 / r says 1.1 and 1.4).  The
+    marginals use the final graph.  pixel_sigma_bounds (px) and imu_scale_bounds (factor on the
     configured IMU noise) clip the estimates: the IMU never more confident than
     its configured model (lower bound 1); pixels within 0.1-5 px (below 0.1 px
     a near-exact fit would make the Cauchy scale vanish; above 5 px a window is
     dominated by mistracks and the Cauchy loss must still reject them).
+    correlated_pixel_floor (px): the pixel sigma's lower bound when the residuals
+    are correlated along the tracks (a tracker's drift, which the residuals
+    understate; :mod:`.noise`): the tracker noise the graph is configured with
+    by default (None: no such bound).
     """
 
     graph: GraphConfig = field(default_factory=GraphConfig)
@@ -89,6 +95,7 @@ class RefineConfig:
     state_tol: float | None = 1e-4
     noise_passes: int = 0
     noise_tol: float = 0.05
+    correlated_pixel_floor: float | None = 1.0
     pixel_sigma_bounds: tuple[float, float] = (0.1, 5.0)
     imu_scale_bounds: tuple[float, float] = (1.0, 20.0)
 
@@ -102,6 +109,7 @@ class RefineConfig:
         check_bool("refine.compute_marginals", self.compute_marginals)
         check_int("refine.noise_passes", self.noise_passes, minimum=0)
         finite_scalar("refine.noise_tol", self.noise_tol, positive=True)
+        finite_scalar("refine.correlated_pixel_floor", self.correlated_pixel_floor, positive=True, allow_none=True)
         for name in ("pixel_sigma_bounds", "imu_scale_bounds"):
             b = float_array(f"refine.{name}", getattr(self, name), (2,))
             if not 0 < b[0] <= b[1]:
@@ -399,7 +407,8 @@ def refine(window: Window, seed: ClosedFormResult, config: RefineConfig = Refine
             if status is not Status.OK:
                 break
             try:
-                noise = estimate_noise(window, wg, values, gcfg, config.pixel_sigma_bounds, config.imu_scale_bounds)
+                noise = estimate_noise(window, wg, values, gcfg, config.pixel_sigma_bounds, config.imu_scale_bounds,
+                                       config.correlated_pixel_floor)
             except (*GTSAM_ERRORS, np.linalg.LinAlgError):
                 noise = None  # a singular system: the marginals below report it (and name the landmark)
                 break
