@@ -101,7 +101,7 @@ class NoiseEstimate:
 
     pixel_sigma px and imu_scale (factor on every IMU noise value of the configured model) after the
     bounds; pixel_sigma_raw and imu_scale_raw before them; track_correlation: the lag-one correlation
-    of the pixel residuals along the tracks (step 3, a diagnostic).  n_vis / r_vis: projection residuals (2 per
+    of the pixel residuals along the tracks (step 3).  n_vis / r_vis: projection residuals (2 per
     observation) and their redundancy; n_imu: IMU residuals; r_imu and chi2_imu: their redundancy and
     whitened chi-square at the graph's noise, r_imu_fixed at the estimated one; imu_lr: the
     likelihood-ratio statistic of the estimate against the graph's IMU noise; n_params: parameters of
@@ -191,28 +191,27 @@ def estimate_noise(window, wg: WindowGraph, values: gtsam.Values, config: GraphC
                    correlated_pixel_floor: float | None = None) -> NoiseEstimate:
     """Pixel sigma (px) and IMU noise scale of ``window`` at ``values`` (see the module doc).
 
-    correlated_pixel_floor (px): the lower bound of the pixel sigma when the residuals are correlated
-    along the tracks (track correlation above :data:`DRIFT_CORRELATION`; None: no such bound).
-
     wg: the window's graph, built with ``config`` (its factor layout: the IMU factors, the gauge and
     bias priors, then one projection factor per kept observation in observation order).  The IMU scale
     multiplies ``config.imu`` (``config.imu_noise_scale`` is the graph's); both values are clipped to
-    their bounds.  gtsam errors and ``np.linalg.LinAlgError`` (a singular window) propagate: call it
-    inside the caller's ``try``.
+    their bounds.  correlated_pixel_floor (px): the lower bound of the pixel sigma when the residuals
+    are correlated along the tracks (track correlation above :data:`DRIFT_CORRELATION`; None: no such
+    bound).  gtsam errors and ``np.linalg.LinAlgError`` (a singular window) propagate: call it inside
+    the caller's ``try``.
     """
     graph = wg.graph
     n_imu_f = wg.n_imu_factors
     first = graph.size() - wg.n_projection_factors
-    # 4. (first) robust pixel scale; inliers within 3 of it (a 2-D Gaussian residual: 98.9 %)
+    # 1. robust pixel scale; inliers within 3 of it (a 2-D Gaussian residual: 98.9 %)
     px, f_obs = _pixel_residuals(window, wg, values, config, first)
     sigma_mad = 1.4826 * float(np.median(np.abs(px))) if px.size else float("nan")
     if not np.isfinite(sigma_mad) or sigma_mad <= 0.0:
         sigma_mad = float(config.pixel_sigma)
     inlier = np.linalg.norm(px, axis=1) <= 3.0 * sigma_mad
     rho = _track_correlation(window, wg, px, inlier)
-    # the window's Gaussian model at the solution: IMU factors and priors as built, inlier projection
+    # 2. the window's Gaussian model at the solution: IMU factors and priors as built, inlier projection
     # factors with sigma_mad (the Cauchy weights would make the images look less informative than they
-    # are and bias the IMU's share, see docs/consistency.md)
+    # are and bias the IMU's share, see docs/consistency.md), outliers as built
     g2 = gtsam.NonlinearFactorGraph()
     for i in range(first):
         g2.add(graph.at(i))
@@ -233,7 +232,7 @@ def estimate_noise(window, wg: WindowGraph, values: gtsam.Values, config: GraphC
     ns = sum(_key_dim(k) for k in states)
     H, eta = lin.hessian(order)
     eta = np.asarray(eta).ravel()
-    # 1. landmarks eliminated (3x3 blocks): S x = g on the states
+    # landmarks eliminated (3x3 blocks): S x = g on the states
     m = len(lms)
     S, g = H[:ns, :ns], eta[:ns]
     if m:
@@ -257,7 +256,8 @@ def estimate_noise(window, wg: WindowGraph, values: gtsam.Values, config: GraphC
             chi2_imu += float(bf @ bf)
             n_imu += Af.shape[0]
     S_vis, g_vis = S - S_imu - S_pri, g - g_imu - g_pri
-    # 2. redundancies at sigma_mad and the graph's IMU noise: traces of S^-1 times each group's information
+    # 3. redundancies at sigma_mad and the graph's IMU noise: traces of S^-1 times each group's information;
+    # the pixel sigma
     L = np.tril(cho_factor(S, lower=True)[0])
 
     def trace_inv(Si):  # tr(S^-1 Si)
@@ -272,8 +272,8 @@ def estimate_noise(window, wg: WindowGraph, values: gtsam.Values, config: GraphC
     if correlated_pixel_floor is not None and rho > DRIFT_CORRELATION:
         lo = min(max(lo, correlated_pixel_floor), hi)
     sigma = float(np.clip(sigma_raw, lo, hi)) if np.isfinite(sigma_raw) else float(config.pixel_sigma)
-    # 3. IMU fixed point with the images at the estimated pixel sigma: S(beta) = S_rest + beta S_imu,
-    # generalized eigenvectors of (S_imu, S(1)) by S(1) = L L^T, L^-1 S_imu L^-T = W diag(mu) W^T
+    # 4. IMU: REML with the images at the estimated pixel sigma, S(beta) = S_rest + beta S_imu, in the
+    # generalized eigenvectors of (S_imu, S(1)): S(1) = L L^T, L^-1 S_imu L^-T = W diag(mu) W^T
     alpha = (sigma_mad / sigma) ** 2
     S_rest, g_rest = alpha * S_vis + S_pri, alpha * g_vis + g_pri
     L = np.tril(cho_factor(S_rest + S_imu, lower=True)[0])

@@ -271,7 +271,9 @@ def _marginals(graph, values, K):
         out = []
         for i in (0, K - 1):
             out += [m.marginalCovariance(X(i)), m.marginalCovariance(V(i)), m.marginalCovariance(B(i))]
-        joint = m.jointMarginalCovariance(gtsam.KeyVector([X(0), V(0)])).fullMatrix()
+        jm = m.jointMarginalCovariance(gtsam.KeyVector([X(0), V(0)]))
+        # assembled block by block: the order of fullMatrix() has changed between gtsam versions
+        joint = np.block([[jm.at(X(0), X(0)), jm.at(X(0), V(0))], [jm.at(V(0), X(0)), jm.at(V(0), V(0))]])
     except GTSAM_ERRORS as exc:
         return nans, f"marginals failed (the refined system is singular): {gtsam_reason(exc)}"
     out = [np.asarray(c, dtype=float) for c in out] + [_v0_rcs_covariance(np.asarray(joint, dtype=float), values)]
