@@ -14,11 +14,12 @@ import numpy as np
 from .._checks import check_bool, check_int, describe, finite_scalar
 from ..closed_form import QualityGates
 from ..errors import InputError
+from ..graph.refine import RefineConfig
 from ..recording import Recording, load_recording
 from ..vio.config import InitConfig, VioConfig
-from ..vio.init_policy import initialise_from, known_acc_bias_config
+from ..vio.init_policy import InitDecision, initialise_from, known_acc_bias_config
 
-__all__ = ["InitDefaults", "init_at"]
+__all__ = ["InitDefaults", "InitRun", "init_at", "init_json", "run_init"]
 
 
 @dataclass(frozen=True)
@@ -37,12 +38,37 @@ class InitDefaults:
 _UNSET = object()
 
 
-def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = None, solver: str | None = None,
-            do_refine: bool = True, recording=None, known_acc_bias=None, gates: QualityGates | None = None,
-            acc_bias: bool | None = None, grow=_UNSET, max_tilt_std_deg: float | None = None,
-            tracks: str = "auto", calib=None, imu_calib=None, config: VioConfig | None = None,
-            progress=None, strict: bool = False, max_imu_gap=None, cameras=None) -> dict:
-    """``visfm init``: initialise on the window starting at the first frame at or after t0.
+@dataclass(frozen=True, eq=False)
+class InitRun:
+    """What :func:`run_init` decided: the policy's :class:`InitDecision` (its ``outcome`` is the
+    returned window's :class:`InitOutcome`, whose ``refine`` holds LM's marginals and noise levels),
+    the resolved configuration ``config``, the ``stride`` used, the ``recording`` and the known
+    accelerometer bias removed from the IMU (None when estimated)."""
+
+    decision: InitDecision
+    config: VioConfig
+    stride: int
+    recording: Recording
+    known_acc_bias: np.ndarray | None
+
+    @property
+    def outcome(self):
+        """The returned window's :class:`InitOutcome`."""
+        return self.decision.outcome
+
+
+def init_at(data, t0: float, **kwargs) -> dict:
+    """``visfm init``: :func:`run_init` (same arguments) as the CLI's JSON-ready dict (:func:`init_json`)."""
+    return init_json(run_init(data, t0, **kwargs))
+
+
+def run_init(data, t0: float, *, frames: int | None = None, stride: int | None = None, solver: str | None = None,
+             do_refine: bool = True, recording=None, known_acc_bias=None, gates: QualityGates | None = None,
+             acc_bias: bool | None = None, grow=_UNSET, max_tilt_std_deg: float | None = None,
+             tracks: str = "auto", calib=None, imu_calib=None, config: VioConfig | None = None,
+             progress=None, strict: bool = False, max_imu_gap=None, cameras=None,
+             refine_config: RefineConfig | None = None) -> InitRun:
+    """Initialise on the window starting at the first frame at or after t0 (what ``visfm init`` runs).
 
     config: the configuration tree (:class:`VioConfig`; its ``init`` section is the policy,
     :func:`visfm_gtsam.vio.init_policy.initialise_from`, shared with ``visfm vio``; its ``imu``
@@ -58,9 +84,13 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
     ignored with ``recording``.  On images the front end runs only on the frames the window and its
     growth can use (from the first frame at or after t0), so tracks begin at t0; ``progress``
     wraps that frame iterable (e.g. tqdm).
-    Returns a JSON-ready dict (CLI contract: t0, t0_abs, status, reason, v0_imu, g0_imu, acc_bias,
-    gyro_bias, iterations, solver; time_offset, time_offset_std, time_offset_source, tilt_std_deg,
-    velocity_std, imu_noise_source, warnings; plus details, among them ``tracks``: where the tracks
+    refine_config: LM settings in place of the ``init.refine`` section (default :data:`INIT_REFINE`,
+    which estimates each window's pixel sigma and IMU noise scale, docs/consistency.md); its IMU
+    noise is still the resolved ``imu`` section's.
+    Returns an :class:`InitRun`; :func:`init_json` formats it as a JSON-ready dict (CLI contract:
+    t0, t0_abs, status, reason, v0_imu, g0_imu, acc_bias, gyro_bias, iterations, solver;
+    time_offset, time_offset_std, time_offset_source, tilt_std_deg, velocity_std, imu_noise_source,
+    warnings; pixel_sigma and imu_noise_scale, LM's noise levels; plus details, among them ``tracks``: where the tracks
     came from, ``skipped_frames``: frames skipped for a damaged image (named in ``warnings``, as
     spans without tracks are), and ``attempts``: (frames, window_s, status, tilt_std_deg) per window
     tried).
@@ -116,6 +146,10 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         over["gates"] = gates
     if acc_bias is not None:
         over["acc_bias"] = acc_bias
+    if refine_config is not None:
+        if not isinstance(refine_config, RefineConfig):
+            raise InputError("refine_config", "None or a RefineConfig", describe(refine_config))
+        over["refine"] = refine_config
     cfg = dataclasses.replace(cfg, init=dataclasses.replace(ic, **over)).resolved(rec.imu_noise)
     ic = cfg.init
     imu = rec.imu
@@ -124,7 +158,14 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         ic, imu, ba = known_acc_bias_config(ic, imu, known_acc_bias)
     dec = initialise_from(imu, rec.rig, rec.frames, i0, ic, gravity=cfg.gravity, prior_offset=rec.time_offset,
                           do_refine=do_refine)
+    return InitRun(decision=dec, config=cfg, stride=stride, recording=rec, known_acc_bias=ba)
+
+
+def init_json(run: InitRun) -> dict:
+    """The CLI's JSON object of an :class:`InitRun` (keys: see :func:`run_init`)."""
+    dec, cfg, rec, ba, stride = run.decision, run.config, run.recording, run.known_acc_bias, run.stride
     out = dec.outcome
+    solver = cfg.init.solver
     window = out.window
     cf = out.closed_form
     noise = cfg.imu_noise
@@ -150,6 +191,8 @@ def init_at(data, t0: float, *, frames: int | None = None, stride: int | None = 
         "time_offset": float(dec.time_offset), "time_offset_std": fin(dec.time_offset_std),
         "time_offset_source": dec.time_offset_source, "time_offset_note": dec.time_offset_note,
         "tilt_std_deg": fin(out.tilt_std_deg), "velocity_std": fin(out.velocity_std),
+        "pixel_sigma": fin(out.refine.pixel_sigma) if out.refine is not None else None,
+        "imu_noise_scale": fin(out.refine.imu_noise_scale) if out.refine is not None else None,
         "weak": dec.weak,
         "imu_noise_source": noise.source, "imu_noise": noise.describe(),
         "warnings": warnings,

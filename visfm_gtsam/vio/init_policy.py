@@ -17,7 +17,9 @@ give the same outcome.
    closed form, gates, cheirality recovery, LM).  The first window that passes with LM's marginal
    gravity-direction std at most ``max_tilt_std_deg`` is accepted; when none meets the limit, the
    passing window with the smallest std is, flagged ``weak``; when none passes, the first
-   window's refusal is the answer.
+   window's refusal is the answer.  LM estimates each window's pixel sigma and IMU noise scale
+   (``refine.noise_passes``, docs/consistency.md); a longer window tried after an accepted one
+   starts from that window's estimate.
 """
 
 from __future__ import annotations
@@ -212,6 +214,7 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
     best = first = None
     solved = 0
     pending = False
+    refine = config.refine
     for n_frames in sizes:
         key = ("window", i0, n_frames, shift)
         got = memo.get(key)
@@ -225,7 +228,7 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
                 break
             out = initialise_window(w, solver=config.solver, estimate_gyro=config.estimate_gyro_bias,
                                     acc_bias=config.acc_bias, gravity=gravity, gates=config.gates,
-                                    refine_config=config.refine, do_refine=do_refine)
+                                    refine_config=refine, do_refine=do_refine)
             tilt = out.tilt_std_deg
             got = (out, {"frames": n_frames, "window_s": float(w.t_end - w.t0), "status": out.status,
                          "tilt_std_deg": tilt if np.isfinite(tilt) else None})
@@ -237,6 +240,10 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
             best = (out, n_frames)
         if out.ok and (not do_refine or out.tilt_std_deg <= config.max_tilt_std_deg):
             break
+        if out.ok and out.refine is not None and out.refine.noise is not None:
+            # the next, longer window (same start) starts from this window's estimated noise levels
+            refine = dataclasses.replace(refine, graph=dataclasses.replace(
+                refine.graph, pixel_sigma=out.refine.pixel_sigma, imu_noise_scale=out.refine.imu_noise_scale))
     if first is None and pending:
         raise InputError("max_new_windows", "room for the first window", "0 windows left in this call")
     if first is None:
