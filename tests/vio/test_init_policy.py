@@ -157,3 +157,53 @@ def test_stated_noise_changes_the_estimate(stream):
     assert not np.allclose(a["v0_imu"], b["v0_imu"], rtol=0, atol=1e-6)
     # a noisier IMU leaves the state less certain
     assert b["velocity_std"] > a["velocity_std"]
+
+
+@pytest.fixture(scope="module")
+def offset_stream():
+    s = simulate_stream(np.random.default_rng(6), duration=8.0, sigma_px=0.5, imu_noise=NOISE)
+    synced = [f for f in s.frames if f.t >= 0.1]
+    return s, synced, shift_frames(synced, -0.015)   # the IMU clock 15 ms ahead of the camera's
+
+
+def _recheck_run(s, frames, **tc):
+    cfg = VioConfig(init=InitConfig(**FAST, time_offset=TimeOffsetConfig(
+        recheck_after=3.0, recheck_frames=21, recheck_stride=3, **tc)))
+    pipe = VioPipeline(s.rig, s.imu, cfg)
+    ests = [e for f in frames if (e := pipe.add_frame(f)) is not None]
+    return pipe, ests
+
+
+def test_recheck_finds_an_offset_the_first_window_missed(offset_stream):
+    """With the first window's search off (the offset stays at the calibration's 0), the recheck on a
+    3 s window 3 s after initialisation finds the 15 ms and moves every later frame onto the IMU clock."""
+    s, synced, cam_clock = offset_stream
+    pipe, ests = _recheck_run(s, cam_clock, estimate=False)
+    assert pipe.init.time_offset == 0.0 and pipe.init.time_offset_source == "calibration"
+    rc = pipe.time_offset_recheck
+    assert rc is not None and rc.observable and rc.applied, rc
+    assert rc.before == 0.0 and rc.window_s == pytest.approx(3.0, abs=0.06)
+    # measured (seeds 6, 7): 14.93 / 15.06 ms +- 0.07 ms; synchronised: -0.07 / +0.06 ms (kept)
+    assert abs(rc.time_offset - 0.015) < 1e-3 and 0 < rc.std < 1e-3
+    assert "applied from then on" in rc.note
+    after = np.array([e.t for e in ests if e.t > rc.t + 0.2])
+    on_imu = np.array([f.t for f in synced if f.t > rc.t + 0.2])
+    n = min(after.size, on_imu.size)
+    assert n > 20 and np.abs(after[-n:] - on_imu[-n:]).max() < 1e-3
+
+
+def test_recheck_keeps_an_offset_it_confirms(offset_stream):
+    """Synchronised frames: the recheck's estimate lies within its error of 0 and nothing moves."""
+    s, synced, _ = offset_stream
+    pipe, ests = _recheck_run(s, synced, estimate=False)
+    rc = pipe.time_offset_recheck
+    assert rc is not None and rc.observable and not rc.applied, rc
+    assert abs(rc.time_offset) < 1e-3 and "(kept)" in rc.note
+    assert pipe._shift == 0.0
+
+
+def test_recheck_off():
+    assert TimeOffsetConfig(recheck_after=None).recheck_after is None
+    with pytest.raises(InputError) as exc:
+        TimeOffsetConfig(recheck_frames=2)
+    assert exc.value.field == "init.time_offset.recheck_frames"

@@ -103,7 +103,13 @@ class TimeOffsetConfig:
     calibration's ``timeshift_cam_imu``, 0 without one); the estimate is the total offset.
     min_shift (s) and significance (sigmas): an observable estimate replaces the prior only when it
     differs from it by more than both ``min_shift`` and ``significance`` times its std; a smaller
-    difference is within the estimate's own error and the prior stays (the outputs say so)."""
+    difference is within the estimate's own error and the prior stays (the outputs say so).
+    recheck_after: ``visfm vio`` estimates the offset once more, on a longer window, when this many
+    seconds of frames have passed since initialisation (None: never), and applies it to the frames
+    that follow when it differs significantly (same rule as above) from the offset in force;
+    recheck_frames: that window's frames, every ``recheck_stride``-th frame of the recent ones
+    (21 every 4th: 4 s at 20 Hz, twice the first window).  The gyroscope bias starts from the
+    smoother's."""
 
     estimate: bool = True
     single_camera: bool = False
@@ -112,6 +118,9 @@ class TimeOffsetConfig:
     prior: float | None = None
     min_shift: float = 0.001
     significance: float = 3.0
+    recheck_after: float | None = 10.0
+    recheck_frames: int = 21
+    recheck_stride: int = 4
 
     def __post_init__(self):
         check_bool("init.time_offset.estimate", self.estimate)
@@ -125,6 +134,9 @@ class TimeOffsetConfig:
         finite_scalar("init.time_offset.prior", self.prior, allow_none=True)
         finite_scalar("init.time_offset.min_shift", self.min_shift, nonneg=True)
         finite_scalar("init.time_offset.significance", self.significance, nonneg=True)
+        finite_scalar("init.time_offset.recheck_after", self.recheck_after, nonneg=True, allow_none=True)
+        check_int("init.time_offset.recheck_frames", self.recheck_frames, minimum=3, expected="an integer >= 3")
+        check_int("init.time_offset.recheck_stride", self.recheck_stride, minimum=1, expected="an integer >= 1")
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,10 @@
      refused at every size moves on to the newest frames.
 2. Once initialised, frames -- shifted by the estimated camera-IMU time offset -- go to
    :class:`VioSmoother`.
+3. ``init.time_offset.recheck_after`` s after initialisation, the offset is estimated once more on
+   a longer window of the recent frames (the smoother's gyroscope bias as the start) and, when it
+   differs significantly from the offset in force, applied to the frames that follow
+   (:class:`TimeOffsetRecheck`, ``VioRun.time_offset_recheck``).
 
 ``run_vio`` drives it over recorded data and returns per-frame estimates and a
 report (which policy fired, when, attempts, the time offset, timings).
@@ -35,12 +39,14 @@ from ..graph.build import gravity_aligned_rotation
 from ..states import StateTrajectory
 from ..types import Frame, ImuData, Rig
 from .config import InitConfig, VioConfig
+from ..closed_form.time_offset import estimate_time_offset
 from .init_policy import InitDecision, initialise_from
+from .initialise import frames_window
 from .initialise import InitOutcome
 from .interpolate import final_estimate
 from .smoother import FrameEstimate, VioSmoother, check_frame
 
-__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "VioRun", "VioPipeline", "run_vio"]
+__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "TimeOffsetRecheck", "VioRun", "VioPipeline", "run_vio"]
 
 #: The former name of the ``init`` section's type.
 InitPolicyConfig = InitConfig
@@ -87,6 +93,40 @@ class InitReport:
 
 
 @dataclass(frozen=True, eq=False)
+class TimeOffsetRecheck:
+    """The camera-IMU time offset estimated again once the run has a longer history.
+
+    t: time of the frame that triggered it (s, the data's clock); window_s: the window's span, s;
+    before: the total offset in force until then, s; time_offset: the new estimate, s (Kalibr's
+    sign, total; ``before`` when not observable); std: its std, s (None when not observable);
+    observable / reason: the estimate's verdict; applied: whether the frames after ``t`` use it (an
+    observable estimate that differs from ``before`` by more than ``max(min_shift, significance x
+    std)``); estimate: the :class:`TimeOffsetEstimate`.
+    """
+
+    t: float
+    window_s: float
+    before: float
+    time_offset: float
+    std: float | None
+    observable: bool
+    reason: str
+    applied: bool
+    estimate: object = None
+
+    @property
+    def note(self) -> str:
+        """One line for a summary."""
+        head = f"time offset re-estimated at t = {self.t:.2f} s on a {self.window_s:.1f} s window: "
+        if not self.observable:
+            return head + f"not observable ({self.reason}); kept {self.before * 1e3:+.2f} ms"
+        got = f"{self.time_offset * 1e3:+.2f} ms +- {self.std * 1e3:.2f} ms"
+        if self.applied:
+            return head + f"{got}, applied from then on (was {self.before * 1e3:+.2f} ms)"
+        return head + f"{got}, within its error of {self.before * 1e3:+.2f} ms (kept)"
+
+
+@dataclass(frozen=True, eq=False)
 class VioRun:
     """A VIO run over recorded data.
 
@@ -105,6 +145,7 @@ class VioRun:
     stats: dict
     keyframes: StateTrajectory | None = None
     smoothed: StateTrajectory | None = None
+    time_offset_recheck: TimeOffsetRecheck | None = None
 
     @property
     def online(self) -> StateTrajectory:
@@ -147,6 +188,7 @@ class VioPipeline:
         self._memo: dict = {}    # windows already solved from the candidate start
         self._weak_since = None  # when a window from the candidate start first passed (s)
         self.init: InitReport = InitReport(None, None, 0, [], time_offset=self._prior_offset)
+        self.time_offset_recheck: TimeOffsetRecheck | None = None
         self._last_t = -np.inf
         self._focal = rig[0].focal_or(config.smoother.default_focal)
 
@@ -246,6 +288,43 @@ class VioPipeline:
             self._weak_since = None
         return False
 
+    def _recheck_offset(self):
+        """Step 3 of the module docstring, on the newest frames (their times on the camera clock plus the
+        prior).  Sets :attr:`time_offset_recheck`; the shift changes only when the new estimate is
+        significant and keeps the frames in time order."""
+        c = self.config.init
+        tc = c.time_offset
+        frames = self._frames[-((tc.recheck_frames - 1) * tc.recheck_stride + 1):]
+        before = self._prior_offset + self._shift
+        t = float(frames[-1].t)
+        w = frames_window(self.imu, self.rig, frames, tc.recheck_stride)
+        span = float(w.t_end - w.t0) if w is not None else 0.0
+        est = None
+        if w is None:
+            observable, reason = False, "no tracks in the recent frames"
+        else:
+            try:
+                est = estimate_time_offset(w, search=(before + tc.search[0], before + tc.search[1]),
+                                           prior=self._prior_offset, init=self.smoother.estimate().gyro_bias,
+                                           acc_bias=tc.acc_bias or c.acc_bias, gravity=self.config.gravity,
+                                           gates=c.gates)
+                observable, reason = bool(est.observable), est.reason
+            except InputError as exc:  # e.g. the IMU does not cover the shifted window
+                observable, reason = False, str(exc)
+        if not observable:
+            self.time_offset_recheck = TimeOffsetRecheck(t, span, before, before, None, False, reason, False, est)
+            return
+        new = float(est.time_offset)
+        significant = abs(new - before) > max(tc.min_shift, tc.significance * est.std)
+        # a later frame must stay after the smoother's newest one: a shift may not jump back past it
+        in_order = new - before > -0.5 * float(np.median(np.diff([f.t for f in frames])))
+        applied = bool(significant and in_order)
+        if applied:
+            self._shift = new - self._prior_offset
+        reason = "" if in_order or not significant else "a change larger than half the frame interval backwards"
+        self.time_offset_recheck = TimeOffsetRecheck(t, span, before, new, float(est.std), True, reason, applied,
+                                                     est)
+
     # ---------------------------------------------------------------- frames
 
     def _check(self, frame) -> Frame:
@@ -272,6 +351,10 @@ class VioPipeline:
             zv = self.init.policy == "static" and self._static(frame.t)
             self._frames.append(frame)
             self._frames = self._frames[-200:]
+            tc = self.config.init.time_offset
+            if (self.time_offset_recheck is None and tc.recheck_after is not None and self.init.t is not None
+                    and frame.t - self.init.t >= tc.recheck_after):
+                self._recheck_offset()
             f = _limit_tracks(frame, self.config.smoother_tracks)
             if self._shift:  # onto the IMU clock with the estimated offset
                 if f.t + self._shift > self.imu.t[-1] or f.t_obs.max(initial=f.t) + self._shift > self.imu.t[-1]:
@@ -348,4 +431,4 @@ def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), pro
         smoothed = final_estimate(kfs, imu, StateTrajectory.from_states(estimates), config.gravity)
     return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
                   data_duration=float(t_last - t_first) if t_first is not None else 0.0, stats=stats, keyframes=kfs,
-                  smoothed=smoothed)
+                  smoothed=smoothed, time_offset_recheck=pipe.time_offset_recheck)
