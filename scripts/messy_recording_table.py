@@ -62,7 +62,8 @@ def damaged_copy(src: Path, dst: Path, share: float, rng: np.random.Generator) -
         shutil.rmtree(dst)
     shutil.copytree(src, dst)
     files = []
-    for cam in sorted(p for p in dst.iterdir() if p.name.startswith("cam") and (p / "data.csv").is_file()):
+    mav0 = dst / "mav0" if (dst / "mav0").is_dir() else dst
+    for cam in sorted(p for p in mav0.iterdir() if p.name.startswith("cam") and (p / "data.csv").is_file()):
         with open(cam / "data.csv") as f:
             names = [row[1].strip() for row in csv.reader(f) if row and not row[0].startswith("#")]
         files.extend((cam.name, n) for n in names)
@@ -71,7 +72,7 @@ def damaged_copy(src: Path, dst: Path, share: float, rng: np.random.Generator) -
     done = []
     for k, i in enumerate(picked):
         cam, name = files[i]
-        path = dst / cam / "data" / name
+        path = mav0 / cam / "data" / name
         if k % 2 == 0:
             data = path.read_bytes()
             path.write_bytes(data[:len(data) // 3])

@@ -200,3 +200,44 @@ def test_never_initialised_writes_no_empty_files(base, tmp_path, capfd):
     for name in ("traj.txt", "traj_online.txt", "traj.csv"):
         assert not (tmp_path / name).exists()
     assert "skipped 49 frame(s), image missing" in out
+
+
+def test_init_tracks_only_the_frames_its_windows_use(base):
+    """`visfm init --t0 T` on an image folder runs the front end from the first frame at or after T,
+    and on at most the largest window of the growth schedule -- not over the whole recording."""
+    from visfm_gtsam.cli.init import run_init
+
+    run = run_init(str(base), 0.5, grow=())
+    fr = run.recording.frames
+    cfg = run.config.init
+    # 61 frames at 20 Hz; from 0.5 s the default window (15 every 3rd) needs 43 of the 51 left
+    assert fr[0].t == pytest.approx(0.5) and len(fr) == (cfg.window_frames - 1) * cfg.window_stride + 1 == 43
+    assert run.outcome.window.t0 == pytest.approx(fr[0].t)
+    assert run.decision.ok, run.outcome.reason
+
+
+def test_init_t0_past_the_data_is_refused_before_any_image(base, monkeypatch, capfd):
+    """`--t0 100` on 3 s of data: one line naming --t0 and the last frame's time, before the front end
+    has tracked a single frame."""
+    import visfm_gtsam.recording as recording
+
+    def no_tracking(*args, **kwargs):
+        raise AssertionError("the front end ran")
+
+    monkeypatch.setattr(recording, "_run_frontend", no_tracking)
+    rc = main(["init", str(base), "--t0", "100", "--json"])
+    out, err = capfd.readouterr()
+    assert rc == 2, out + err
+    line = _error_line(err)
+    assert "--t0" in line and "100" in line and "last frame at 3.00 s" in line, line
+    _no_noise(err)
+
+
+def test_vio_summary_names_the_solver_it_used(base, tmp_path, capfd):
+    """The summary says o2o without the gyroscope bias when that is what the policy ran."""
+    rc = main(["vio", str(base), "--out", str(tmp_path / "traj.txt"), "--no-plots", "--quiet",
+               "--set", "init.solver=o2o", "--set", "init.estimate_gyro_bias=false"])
+    out, err = capfd.readouterr()
+    assert rc == 0, out + err
+    line = next(ln for ln in out.splitlines() if ln.startswith("initialised at"))
+    assert "closed form (o2o) refined by LM" in line, line
