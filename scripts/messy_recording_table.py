@@ -11,8 +11,9 @@
    damaged / clean ratio (acceptance: <= 1.2).
 4. ``visfm init CLEAN --t0 T --json`` for T = ``--t0`` values, each a process of its own, after one
    warm-up run (numba's cache and the OS file cache warm): wall time of the whole command
-   (acceptance: <= 3 s), against the same window initialised on the recording tracked from its
-   first frame (``load_recording`` of the whole folder, the behaviour before ``visfm init`` tracked
+   (acceptance: <= 3 s) and CPU time (user + system, which a loaded machine does not inflate as
+   much; the 1-minute load average is printed beside it), against the same window initialised on
+   the recording tracked from its first frame (``load_recording`` of the whole folder, the behaviour before ``visfm init`` tracked
    only what its windows use): the answer's difference and each one's error against the truth.
 
 Prints one table per part and, as its last line, a JSON summary; writes ``WORKDIR/messy.json``.
@@ -27,6 +28,7 @@ import argparse
 import csv
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -105,14 +107,18 @@ def run_vio(folder: Path, out: Path) -> dict:
             "stderr_tail": p.stderr.strip().splitlines()[-1:] if p.returncode else []}
 
 
-def init_cmd(folder: Path, t0: float) -> tuple[dict, float]:
+def init_cmd(folder: Path, t0: float) -> tuple[dict, float, float]:
+    """(JSON answer, wall time s, CPU time s of the child: user + system) of one ``visfm init``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     p = subprocess.run([sys.executable, "-m", "visfm_gtsam.cli", "init", str(folder), "--t0", str(t0), "--json"],
                        capture_output=True, text=True)
     wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     if p.returncode:
         raise SystemExit(f"visfm init --t0 {t0} failed: {p.stderr.strip()}")
-    return json.loads(p.stdout.strip().splitlines()[-1]), wall
+    return json.loads(p.stdout.strip().splitlines()[-1]), wall, cpu
 
 
 def errors(r: dict, gt) -> dict:
@@ -173,25 +179,29 @@ def main(argv=None) -> int:
     full = load_recording(clean)  # tracked from the first frame: the behaviour before
     rows = []
     for T in t0s:
-        r, wall = init_cmd(clean, T)
+        load = os.getloadavg()[0]
+        r, wall, cpu = init_cmd(clean, T)
         ref = init_at(None, T, recording=full)
         e, e_ref = errors(r, gt), errors(ref, gt)
         diff_v = float(np.linalg.norm(np.subtract(r["v0_imu"], ref["v0_imu"])))
         diff_g = gravity_error_deg(np.array(r["g0_imu"]), np.array(ref["g0_imu"]))
-        rows.append({"t0": T, "wall_s": wall, "status": r["status"], "ref_status": ref["status"],
+        rows.append({"t0": T, "wall_s": wall, "cpu_s": cpu, "load_avg_1min": load, "status": r["status"],
+                     "ref_status": ref["status"],
                      "frames": r["frames"], "ref_frames": ref["frames"], "diff_v_mps": diff_v, "diff_g_deg": diff_g,
                      **e, **{f"ref_{k}": v for k, v in e_ref.items()}})
     summary["init"] = rows
     print("\nvisfm init CLEAN --t0 T --json (whole command, warm cache) against the window on the recording "
           "tracked from its first frame")
-    print("| T s | wall s | status (ref) | frames (ref) | v err % (ref) | g err deg (ref) | |dv| m/s | dg deg |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| T s | wall s | CPU s | load | status (ref) | frames (ref) | v err % (ref) | g err deg (ref) | |dv| m/s "
+          "| dg deg |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
 
     def f(x, spec):
         return "-" if x is None else format(x, spec)
 
     for r in rows:
-        print(f"| {r['t0']:g} | {r['wall_s']:.2f} | {r['status']} ({r['ref_status']}) | {r['frames']} "
+        print(f"| {r['t0']:g} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['load_avg_1min']:.1f} | "
+              f"{r['status']} ({r['ref_status']}) | {r['frames']} "
               f"({r['ref_frames']}) | {f(r['v_err_pct'], '.2f')} ({f(r['ref_v_err_pct'], '.2f')}) | "
               f"{f(r['g_err_deg'], '.3f')} ({f(r['ref_g_err_deg'], '.3f')}) | {r['diff_v_mps']:.4f} | "
               f"{r['diff_g_deg']:.3f} |")
@@ -201,7 +211,7 @@ def main(argv=None) -> int:
     (work / "messy.json").write_text(json.dumps(summary, indent=1, default=str))
     print(json.dumps({"ate_final_ratio": summary.get("vio", {}).get("ate_final_ratio"),
                       "ate_online_ratio": summary.get("vio", {}).get("ate_online_ratio"),
-                      "init_wall_s": walls}))
+                      "init_wall_s": walls, "init_cpu_s": [r["cpu_s"] for r in rows]}))
     return 0
 
 

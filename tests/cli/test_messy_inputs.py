@@ -203,17 +203,28 @@ def test_never_initialised_writes_no_empty_files(base, tmp_path, capfd):
 
 
 def test_init_tracks_only_the_frames_its_windows_use(base):
-    """`visfm init --t0 T` on an image folder runs the front end from the first frame at or after T,
-    and on at most the largest window of the growth schedule -- not over the whole recording."""
+    """`visfm init --t0 T` on an image folder runs the front end from the first frame at or after T, on
+    the first window's frames, and on the growth's only when the first window does not settle it; the
+    answer is the one on the same frames tracked in one go (the front end is causal and deterministic)."""
     from visfm_gtsam.cli.init import run_init
+    from visfm_gtsam.recording import load_recording
 
-    run = run_init(str(base), 0.5, grow=())
+    run = run_init(str(base), 0.5)
     fr = run.recording.frames
     cfg = run.config.init
-    # 61 frames at 20 Hz; from 0.5 s the default window (15 every 3rd) needs 43 of the 51 left
+    assert run.decision.ok and not run.decision.weak, run.outcome.reason
+    # 61 frames at 20 Hz; from 0.5 s the first window (15 every 3rd) needs 43 of the 51 left
     assert fr[0].t == pytest.approx(0.5) and len(fr) == (cfg.window_frames - 1) * cfg.window_stride + 1 == 43
     assert run.outcome.window.t0 == pytest.approx(fr[0].t)
-    assert run.decision.ok, run.outcome.reason
+
+    # a tilt limit no window meets: the growth's frames are tracked too (to the data's end here)
+    grown = run_init(str(base), 0.5, max_tilt_std_deg=1e-6)
+    assert len(grown.recording.frames) == 51 and len(grown.decision.attempts) > 1
+    once = load_recording(str(base), start=0.5, max_frames=(max(cfg.sizes) - 1) * cfg.window_stride + 1)
+    again = run_init(None, 0.5, recording=once, max_tilt_std_deg=1e-6)
+    assert again.decision.frames == grown.decision.frames
+    np.testing.assert_array_equal(again.outcome.v0, grown.outcome.v0)
+    np.testing.assert_array_equal(again.outcome.g0, grown.outcome.g0)
 
 
 def test_init_t0_past_the_data_is_refused_before_any_image(base, monkeypatch, capfd):

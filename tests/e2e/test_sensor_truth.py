@@ -221,27 +221,42 @@ def test_default_init_finds_no_offset_on_the_synchronised_folder(variant):
 
 
 def test_the_stated_imu_noise_reaches_the_estimate(variant):
-    """Consumer grade (10x EuRoC's noise): stating it (sensor.yaml) or EuRoC's changes the answer.
+    """Consumer grade (10x EuRoC's noise): its noise stated in sensor.yaml, or EuRoC's stated instead.
 
-    Measured over t0 = 0.5, 1, 1.5, 2, 2.5 s (ACC_BIAS), stated vs EuRoC's noise stated: velocity error
-    1.44/1.69/1.22/0.65/0.53 % vs 1.25/2.16/3.02/1.82/3.11 %, gravity 0.149/0.157/0.038/0.180/0.192 vs
-    0.062/0.223/0.371/0.372/0.471 deg: the stated noise is closer in 4 of 5 windows (not at 0.5 s, where
-    EuRoC's noise accepts the 15-frame window its smaller claimed std allows), the default configuration
-    orders them the same way.  What holds in every window: EuRoC's noise claims a tilt std 1.7-3.6x smaller
-    (0.105-0.146 vs 0.25-0.42 deg) and is overconfident (gravity error / std 2.1-4.0 from 1 s on) where the
-    stated one is not (0.11-0.59).  Asserted at T0, where both orders hold with a margin."""
+    With the graph's configured noise only (``init.refine.noise_passes=0``) the stated noise decides
+    the answer.  Measured over t0 = 0.5, 1, 1.5, 2, 2.5 s (ACC_BIAS), stated vs EuRoC's noise stated:
+    velocity error 1.44/1.69/1.22/0.65/0.53 % vs 1.25/2.16/3.02/1.82/3.11 %, gravity
+    0.149/0.157/0.038/0.180/0.192 vs 0.062/0.223/0.371/0.372/0.471 deg: the stated noise is closer in 4
+    of 5 windows (not at 0.5 s, where EuRoC's noise accepts the 15-frame window its smaller claimed
+    std allows).  EuRoC's noise claims a tilt std 1.7-3.6x smaller and is overconfident (gravity error
+    / std 2.1-4.0 from 1 s on) where the stated one is not (0.11-0.59).  Asserted at T0, where both
+    orders hold with a margin.
+
+    With the window's noise estimated (the default, docs/consistency.md) the stated noise is the
+    floor: stated, nothing is added (scale 1); EuRoC's stated, the window's IMU residuals reject it
+    and the estimate scales it (measured 8.97x at T0), which brings the answer to the stated one's
+    (velocity 1.17 vs 1.21 %, gravity 0.025 vs 0.024 deg) with an honest std."""
     stated, euroc = variant("consumer10", noise_scale=10.0), variant("consumer10_euroc", noise_scale=10.0,
                                                                      state_noise=False)
-    a, b = _init(stated, T0, *ACC_BIAS), _init(euroc, T0, *ACC_BIAS)
+    fixed = ("--set", "init.refine.noise_passes=0")
+    a, b = _init(stated, T0, *ACC_BIAS, *fixed), _init(euroc, T0, *ACC_BIAS, *fixed)
+    (va, ga), (vb, gb) = _errors(stated, a), _errors(euroc, b)
     assert a["status"] == b["status"] == "ok"
     assert a["imu_noise_source"] == b["imu_noise_source"] == "calibration"
     assert "0.02 m/s^2" in a["imu_noise"] and "0.002 m/s^2" in b["imu_noise"]
+    assert a["imu_noise_scale"] == b["imu_noise_scale"] == 1.0
     assert np.linalg.norm(np.subtract(a["v0_imu"], b["v0_imu"])) > 0.01  # m/s; measured 0.042
-    (va, ga), (vb, gb) = _errors(stated, a), _errors(euroc, b)
     assert va < vb and ga < gb  # measured 1.22 vs 3.02 %, 0.038 vs 0.371 deg
     assert ga <= a["tilt_std_deg"]  # consistent: measured 0.038 deg for a stated std of 0.334 deg
     assert gb > 2.0 * b["tilt_std_deg"]  # overconfident: measured 0.371 deg for a claimed std of 0.106 deg
     assert b["tilt_std_deg"] < 0.5 * a["tilt_std_deg"]  # measured 0.106 vs 0.334 deg
+
+    a, b = _init(stated, T0, *ACC_BIAS), _init(euroc, T0, *ACC_BIAS)
+    (va, ga), (vb, gb) = _errors(stated, a), _errors(euroc, b)
+    assert a["status"] == b["status"] == "ok"
+    assert a["imu_noise_scale"] == 1.0 and 4.0 <= b["imu_noise_scale"] <= 20.0, b["imu_noise_scale"]
+    assert vb < 2.0 and gb < 0.1, (vb, gb)  # measured 1.21 %, 0.024 deg (0.371 deg with the noise fixed)
+    assert gb <= b["tilt_std_deg"] and ga <= a["tilt_std_deg"]  # measured 0.024 / 0.305, 0.025 / 0.334 deg
 
 
 def test_an_unobservable_offset_is_kept_at_the_calibration(tmp_path_factory):

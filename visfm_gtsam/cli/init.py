@@ -118,46 +118,63 @@ def run_init(data, t0: float, *, frames: int | None = None, stride: int | None =
         check_int("grow", f, minimum=3, expected="window sizes in frames (integers >= 3)")
     max_tilt = ic.max_tilt_std_deg if max_tilt_std_deg is None else finite_scalar(
         "max_tilt_std_deg", max_tilt_std_deg, positive=True)
-    if recording is None:
-        need = (max((frames, *grow)) - 1) * stride + 1  # the largest window of the schedule
-        rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, frontend=cfg.frontend,
-                             start=t0, max_frames=need, progress=progress, strict=strict,
-                             max_imu_gap=max_imu_gap, cameras=cameras)
-    else:
+    def load(n_frames: int) -> Recording:
+        return load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, frontend=cfg.frontend,
+                              start=t0, max_frames=n_frames, progress=progress, strict=strict,
+                              max_imu_gap=max_imu_gap, cameras=cameras)
+
+    def decide(rec: Recording, frames: int, stride: int, memo: dict):
+        i0 = rec.frame_index_at(t0)
+        n_fit = (len(rec.frames) - 1 - i0) // stride + 1  # frames a window from i0 can hold at this stride
+        if defaults and n_fit < frames:
+            if n_fit < 5:  # short data: every frame rather than a 2-frame window
+                stride = 1
+                n_fit = len(rec.frames) - i0
+            frames = max(3, min(frames, n_fit))
+        span = (frames - 1) * stride
+        if span >= len(rec.frames):
+            raise InputError("--frames", f"a window of {frames} frames every {stride} inside the data's "
+                             f"{len(rec.frames)} frames (at most {(len(rec.frames) - 1) // stride + 1} frames at "
+                             "this stride)", repr(frames))
+        if i0 + span >= len(rec.frames):
+            raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
+                             f"(last start {rec.frames[len(rec.frames) - 1 - span].t:.2f} s)", f"{t0!r}")
+        over = {"window_frames": frames, "window_stride": stride, "solver": solver, "grow_frames": grow,
+                "max_tilt_std_deg": max_tilt}
+        if gates is not None:
+            over["gates"] = gates
+        if acc_bias is not None:
+            over["acc_bias"] = acc_bias
+        if refine_config is not None:
+            if not isinstance(refine_config, RefineConfig):
+                raise InputError("refine_config", "None or a RefineConfig", describe(refine_config))
+            over["refine"] = refine_config
+        rcfg = dataclasses.replace(cfg, init=dataclasses.replace(ic, **over)).resolved(rec.imu_noise)
+        ric = rcfg.init
+        imu = rec.imu
+        ba = None
+        if known_acc_bias is not None:
+            ric, imu, ba = known_acc_bias_config(ric, imu, known_acc_bias)
+        dec = initialise_from(imu, rec.rig, rec.frames, i0, ric, gravity=rcfg.gravity, prior_offset=rec.time_offset,
+                              do_refine=do_refine, memo=memo)
+        return dec, rcfg, stride, ba
+
+    memo: dict = {}
+    if recording is not None:
         rec = recording
-    i0 = rec.frame_index_at(t0)
-    n_fit = (len(rec.frames) - 1 - i0) // stride + 1  # frames a window from i0 can hold at this stride
-    if defaults and n_fit < frames:
-        if n_fit < 5:  # short data: every frame rather than a 2-frame window
-            stride = 1
-            n_fit = len(rec.frames) - i0
-        frames = max(3, min(frames, n_fit))
-    span = (frames - 1) * stride
-    if span >= len(rec.frames):
-        raise InputError("--frames", f"a window of {frames} frames every {stride} inside the data's "
-                         f"{len(rec.frames)} frames (at most {(len(rec.frames) - 1) // stride + 1} frames at this "
-                         "stride)", repr(frames))
-    if i0 + span >= len(rec.frames):
-        raise InputError("--t0", f"a window of {frames} frames every {stride} inside the data "
-                         f"(last start {rec.frames[len(rec.frames) - 1 - span].t:.2f} s)", f"{t0!r}")
-    over = {"window_frames": frames, "window_stride": stride, "solver": solver, "grow_frames": grow,
-            "max_tilt_std_deg": max_tilt}
-    if gates is not None:
-        over["gates"] = gates
-    if acc_bias is not None:
-        over["acc_bias"] = acc_bias
-    if refine_config is not None:
-        if not isinstance(refine_config, RefineConfig):
-            raise InputError("refine_config", "None or a RefineConfig", describe(refine_config))
-        over["refine"] = refine_config
-    cfg = dataclasses.replace(cfg, init=dataclasses.replace(ic, **over)).resolved(rec.imu_noise)
-    ic = cfg.init
-    imu = rec.imu
-    ba = None
-    if known_acc_bias is not None:
-        ic, imu, ba = known_acc_bias_config(ic, imu, known_acc_bias)
-    dec = initialise_from(imu, rec.rig, rec.frames, i0, ic, gravity=cfg.gravity, prior_offset=rec.time_offset,
-                          do_refine=do_refine)
+        dec, cfg, stride, ba = decide(rec, frames, stride, memo)
+    else:
+        # track the first window's frames; the growth's only when the first window does not settle it
+        # (front end causal and deterministic: the longer run repeats the first frames' tracks, and the
+        # windows already solved are reused through ``memo``)
+        first = (frames - 1) * stride + 1
+        need = (max((frames, *grow)) - 1) * stride + 1  # the largest window of the schedule
+        rec = load(first)
+        dec, cfg2, stride2, ba = decide(rec, frames, stride, memo)
+        if not dec.final and need > first and len(rec.frames) >= first:
+            rec = load(need)
+            dec, cfg2, stride2, ba = decide(rec, frames, stride, memo)
+        cfg, stride = cfg2, stride2
     return InitRun(decision=dec, config=cfg, stride=stride, recording=rec, known_acc_bias=ba)
 
 
