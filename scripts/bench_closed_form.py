@@ -7,15 +7,18 @@ interleaved window by window, the order rotated every repeat, so that machine lo
 solver alike.  Prints:
 
 1. per window size (5 and 7 stereo frames with ~200 tracked points, 7 frames with ~700 points, i.e.
-   ~9 000 observations): the median wall time of the call, its split from the solver's own
+   ~9 000 observations): the median wall time of the call, the median CPU time of the calling thread
+   (the same on an idle machine; lower when other processes share the cores), its split from the solver's own
    diagnostics (IMU integration / build / solve incl. back-substitution / gates' numbers and
-   evaluation) and the rest of the wall time (Python overhead: checks, result), and o2o / solver;
+   evaluation) and the rest of the wall time (Python overhead: checks, result), o2o / solver, and
+   numpy / compiled (wall time of the numpy reference path of p2o against its compiled path, measured in the same
+   interleaved run);
 2. wall time versus the number of observations (500 ... 20 000) for the three solvers and a linear
    fit per solver (intercept, slope per observation, largest relative deviation from the line).
 
 The last line is one JSON object with the medians and the ratios.
 
-    python scripts/bench_closed_form.py [--windows 40] [--repeat 5] [--seed 0] [--json]
+    python scripts/bench_closed_form.py [--windows 40] [--repeat 5] [--seed 0] [--no-sweep] [--json]
 """
 
 from __future__ import annotations
@@ -47,23 +50,29 @@ def windows(seq, n_frames, n_points, count, rng, sigma_px=0.3):
 
 
 def time_calls(ws, solvers, repeat):
-    """Per solver: median wall s, and median (integrate, build, solve, gates, overhead) s; interleaved."""
+    """Per solver: median wall s, median (integrate, build, solve, gates, overhead) s and median CPU s of the
+    calling thread (time.thread_time: what the call itself computed, without the time other processes held
+    the core); interleaved."""
     names = list(solvers)
     wall = {k: [] for k in names}
+    cpu = {k: [] for k in names}
     split = {k: [] for k in names}
     for w in ws:
         for rep in range(repeat):
             k = rep % len(names)
             for name in names[k:] + names[:k]:
+                c = time.thread_time()
                 t = time.perf_counter()
                 r = solvers[name](w)
                 dt = time.perf_counter() - t
+                cpu[name].append(time.thread_time() - c)
                 d = r.diagnostics
                 parts = (d.t_integrate, d.t_build, d.t_solve, d.t_gates)
                 wall[name].append(dt)
                 split[name].append(parts + (dt - sum(parts),))
     return ({k: float(np.median(v)) for k, v in wall.items()},
-            {k: np.median(np.array(v), axis=0) for k, v in split.items()})
+            {k: np.median(np.array(v), axis=0) for k, v in split.items()},
+            {k: float(np.median(v)) for k, v in cpu.items()})
 
 
 def main(argv=None) -> int:
@@ -71,6 +80,7 @@ def main(argv=None) -> int:
     ap.add_argument("--windows", type=int, default=40)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-sweep", action="store_true", help="only the table per window size (skip 2.)")
     ap.add_argument("--json", action="store_true", help="print only the JSON object")
     args = ap.parse_args(argv)
     out = (lambda *a, **k: None) if args.json else print
@@ -87,19 +97,27 @@ def main(argv=None) -> int:
     out(f"seed {args.seed}; {args.windows} windows x {args.repeat} repeats; stereo VGA 30 Hz, IMU 800 Hz, "
         f"N_f = 3, sigma_u = 0.3 px; numba {'on' if numba_available() else 'off'}")
     out()
-    out("| frames | obs (median) | solver | median ms | integrate | build | solve | gates | Python | o2o / solver |")
-    out("|---|---|---|---|---|---|---|---|---|---|")
+    out("| frames | obs (median) | solver | median ms | CPU ms | integrate | build | solve | gates | Python "
+        "| o2o / solver | numpy / compiled |")
+    out("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for nf, n_points in SIZES:
         ws = windows(seq, nf, n_points, args.windows, rng)
         n_obs = int(np.median([len(w.obs) for w in ws]))
-        med, split = time_calls(ws, solvers, args.repeat)
+        med, split, cpu = time_calls(ws, solvers, args.repeat)
+        ratio = med["p2o-numpy"] / med["p2o"] if "p2o" in med else float("nan")
         for name in solvers:
             s = split[name] * 1e3
-            out(f"| {nf} | {n_obs} | {name} | {med[name] * 1e3:.3f} | {s[0]:.3f} | {s[1]:.3f} | {s[2]:.3f} | "
-                f"{s[3]:.3f} | {s[4]:.3f} | {med['o2o'] / med[name]:.2f} |")
+            out(f"| {nf} | {n_obs} | {name} | {med[name] * 1e3:.3f} | {cpu[name] * 1e3:.3f} | {s[0]:.3f} | "
+                f"{s[1]:.3f} | {s[2]:.3f} | "
+                f"{s[3]:.3f} | {s[4]:.3f} | {med['o2o'] / med[name]:.2f} | "
+                + (f"{ratio:.2f} |" if name == "p2o-numpy" else "|"))
         result["sizes"].append({"frames": nf, "points": n_points, "obs": n_obs,
                                 "ms": {k: v * 1e3 for k, v in med.items()},
-                                "o2o_over_p2o": med["o2o"] / med[main_name]})
+                                "cpu_ms": {k: v * 1e3 for k, v in cpu.items()},
+                                "o2o_over_p2o": med["o2o"] / med[main_name], "numpy_over_compiled": ratio})
+    if args.no_sweep:
+        print(json.dumps(result))
+        return 0
     out()
     out("time versus number of observations (7 stereo frames), ms:")
     out()
@@ -109,7 +127,7 @@ def main(argv=None) -> int:
     for n_points in SWEEP:
         ws = windows(seq, 7, n_points, max(args.windows // 4, 5), rng)
         n_obs = int(np.median([len(w.obs) for w in ws]))
-        med, _ = time_calls(ws, solvers, args.repeat)
+        med, _, _ = time_calls(ws, solvers, args.repeat)
         rows.append((n_obs, med))
         out(f"| {n_points} | {n_obs} | " + " | ".join(f"{med[k] * 1e3:.3f}" for k in solvers)
             + f" | {med['o2o'] / med[main_name]:.2f} |")

@@ -63,8 +63,8 @@ M = Mutation
 MUTATIONS = [
     # ------------------------------------------------------------------ kinematics
     M("kinematics_first_order_rotation", "kinematics", "visfm_gtsam/kinematics.py",
-      "q[1:] = quat_exp(0.5 * (w[:-1] + w[1:]) * h[:, None])",
-      "q[1:] = quat_exp(w[:-1] * h[:, None])",
+      "q[:, 1:] = _quat_exp(0.5 * (w[:, :-1] + w[:, 1:]) * h)",
+      "q[:, 1:] = _quat_exp(w[:, :-1] * h)",
       ("tests/closed_form/test_closed_form.py", "-k", "noise_free_200hz and numpy"),
       why="midpoint rotation -> left-endpoint (first order), numpy reference"),
     M("kinematics_first_order_rotation_kernel", "kinematics", "visfm_gtsam/_kernels.py",
@@ -78,12 +78,12 @@ MUTATIONS = [
       ("tests/closed_form/test_backends.py", "-k", "interval_search"), backend="numba",
       why="compiled interval search: a time exactly on an IMU node lands in the interval before it"),
     M("kinematics_position_rectangle", "kinematics", "visfm_gtsam/kinematics.py",
-      "dSy = h[:, None] * Vy[:-1] + h2[:, None] * (2.0 * y[:-1] + y[1:])",
-      "dSy = h[:, None] * Vy[:-1] + 3.0 * h2[:, None] * y[:-1]",
-      ("tests/test_kinematics.py",), why="double integral of R f with the left sample only"),
+      "dS = h * V[:, :-1] + h2 * (2.0 * Y[:, :-1] + Y[:, 1:])",
+      "dS = h * V[:, :-1] + 3.0 * h2 * Y[:, :-1]",
+      ("tests/test_kinematics.py",), why="double integrals of R f and R with the left sample only"),
     M("kinematics_partial_step_rotation", "kinematics", "visfm_gtsam/kinematics.py",
-      "R_t = self._R[k] @ so3_exp(0.5 * (self._w[k] + w_t) * d[:, None])",
-      "R_t = self._R[k] @ so3_exp(self._w[k] * d[:, None])",
+      "R_t = R_k @ _so3_exp_rows(0.5 * (w_k + w_t) * d)",
+      "R_t = R_k @ _so3_exp_rows(w_k * d)",
       ("tests/test_kinematics.py",), why="first-order rotation between IMU samples (rolling-shutter rows)"),
     # ------------------------------------------------------------------ p2o / o2o
     M("p2o_depth_projection", "p2o", "visfm_gtsam/closed_form/p2o.py",

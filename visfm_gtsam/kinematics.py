@@ -37,7 +37,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .lie import quat_cumprod, quat_exp, quat_to_rot, so3_exp
+from .lie import so3_log
 from .types import ImuData
 from .backend import resolve
 from .errors import InputError
@@ -87,6 +87,9 @@ class ImuKinematics:
         bg = np.zeros(3) if gyro_bias is None else np.array(float_array("gyro_bias", gyro_bias, (3,)))
         self.gyro_bias = bg
         self.backend = resolve(backend)
+        self._q = None     # numpy path: (4, K) node quaternions; None on the compiled path
+        self._aos = None   # numpy path: the node arrays as (K, 3) / (K, 3, 3), built on demand
+        self._step_memo = None  # numpy path: (times, partial step) of the last query
         if self.backend == "numba":
             from . import _kernels
             tg, w, f = _kernels.build_grid(imu.t, imu.gyro, imu.acc, self.t0, self.t_end, bg)
@@ -94,50 +97,69 @@ class ImuKinematics:
             self._R, self._y, self._Vy, self._Sy, self._VR, self._SR = _kernels.integrate(tg, w, f)
             return
         ts = imu.t
-        i0 = int(np.searchsorted(ts, t0, side="right"))  # first sample strictly after t0
-        i1 = int(np.searchsorted(ts, t_end, side="left"))  # first sample >= t_end
-        inner = slice(i0, i1)
+        i0 = int(ts.searchsorted(t0, side="right"))   # first sample strictly after t0
+        i1 = int(ts.searchsorted(t_end, side="left"))  # first sample >= t_end
         # grid: t0, inner samples, t_end (t_end may equal t0: a one-node grid)
-        tg = np.concatenate(([t0], ts[inner], [t_end])) if t_end > t0 else np.array([t0])
-        w = np.empty((tg.shape[0], 3))
-        f = np.empty((tg.shape[0], 3))
-        w[1:-1] = imu.gyro[inner]
-        f[1:-1] = imu.acc[inner]
-        w[0], f[0] = _lerp_sample(imu, t0)
-        w[-1], f[-1] = _lerp_sample(imu, tg[-1])
-        w -= bg
+        n = i1 - i0 + 2 if t_end > t0 else 1
+        tg = np.empty(n)
+        tg[0] = t0
+        tg[n - 1] = t_end
+        tg[1:n - 1] = ts[i0:i1]
+        # samples as rows (gyro x y z, specific force x y z) x nodes: every step below is a few numpy calls over
+        # the whole grid with the nodes on the fast axis
+        wf = np.empty((6, n))
+        wf[0:3, 1:n - 1] = imu.gyro[i0:i1].T
+        wf[3:6, 1:n - 1] = imu.acc[i0:i1].T
+        wf[:, 0] = _lerp_sample(imu, t0)
+        wf[:, n - 1] = _lerp_sample(imu, tg[n - 1])
+        wf[0:3] -= bg[:, None]
         self._grid = tg
-        self._w = w
-        self._f = f
-        n = tg.shape[0]
+        self._wf = wf
+        w, f = wf[0:3], wf[3:6]
         h = np.diff(tg)
-        q = np.empty((n, 4))
-        q[0] = (1.0, 0.0, 0.0, 0.0)
+        # midpoint rotation increments, their prefix product, R at every node (rows: R flattened row-major)
+        q = np.empty((4, n))
+        q[:, 0] = (1.0, 0.0, 0.0, 0.0)
         if n > 1:
-            q[1:] = quat_exp(0.5 * (w[:-1] + w[1:]) * h[:, None])
-            q = quat_cumprod(q)
-        R = quat_to_rot(q)
-        y = np.einsum("nij,nj->ni", R, f)
-        # velocity-like and position-like integrals of y (3,) and of R (3, 3)
-        Vy = np.zeros((n, 3))
-        Sy = np.zeros((n, 3))
-        VR = np.zeros((n, 3, 3))
-        SR = np.zeros((n, 3, 3))
+            q[:, 1:] = _quat_exp(0.5 * (w[:, :-1] + w[:, 1:]) * h)
+            q = _quat_cumprod(q)
+        self._q = q
+        # Y = [R f (3); R (9)] per node; V, S: its single and double integrals (velocity- and position-like)
+        Y = np.empty((12, n))
+        np.matmul(_QUAT_TO_ROT, (q[:, None, :] * q[None, :, :]).reshape(16, n), out=Y[3:12])
+        Y[0:3] = np.einsum("ijn,jn->in", Y[3:12].reshape(3, 3, n), f)
+        V = np.empty((12, n))
+        S = np.empty((12, n))
+        V[:, 0] = 0.0
+        S[:, 0] = 0.0
         if n > 1:
-            dVy = 0.5 * h[:, None] * (y[:-1] + y[1:])
-            Vy[1:] = np.cumsum(dVy, axis=0)
-            dVR = 0.5 * h[:, None, None] * (R[:-1] + R[1:])
-            VR[1:] = np.cumsum(dVR, axis=0)
-            h2 = (h * h / 6.0)
-            dSy = h[:, None] * Vy[:-1] + h2[:, None] * (2.0 * y[:-1] + y[1:])
-            Sy[1:] = np.cumsum(dSy, axis=0)
-            dSR = h[:, None, None] * VR[:-1] + h2[:, None, None] * (2.0 * R[:-1] + R[1:])
-            SR[1:] = np.cumsum(dSR, axis=0)
-        self._R, self._y, self._Vy, self._Sy, self._VR, self._SR = R, y, Vy, Sy, VR, SR
+            Ys = Y[:, :-1] + Y[:, 1:]                                            # y_k + y_k+1
+            np.cumsum(Ys * (0.5 * h), axis=1, out=V[:, 1:])
+            Ys += Y[:, :-1]                                                      # 2 y_k + y_k+1
+            Ys *= h * h / 6.0
+            Ys += h * V[:, :-1]
+            np.cumsum(Ys, axis=1, out=S[:, 1:])
+        self._Y, self._V, self._S = Y, V, S
+
+    def _nodes(self) -> tuple:
+        """(w, f, R, y, Vy, Sy, VR, SR) at the nodes as (K, 3) / (K, 3, 3) arrays, built once on demand."""
+        if self._aos is None:
+            n = self._grid.shape[0]
+            Y, V, S = self._Y, self._V, self._S
+
+            def mat(a):
+                return np.ascontiguousarray(a[3:12].T).reshape(n, 3, 3)
+
+            self._aos = (np.ascontiguousarray(self._wf[0:3].T), np.ascontiguousarray(self._wf[3:6].T), mat(Y),
+                         np.ascontiguousarray(Y[0:3].T), np.ascontiguousarray(V[0:3].T),
+                         np.ascontiguousarray(S[0:3].T), mat(V), mat(S))
+        return self._aos
 
     def arrays(self) -> tuple:
         """(grid, w, f, R, y, Vy, Sy, VR, SR): the integrated nodes, for compiled kernels."""
-        return self._grid, self._w, self._f, self._R, self._y, self._Vy, self._Sy, self._VR, self._SR
+        if self.backend == "numba":
+            return self._grid, self._w, self._f, self._R, self._y, self._Vy, self._Sy, self._VR, self._SR
+        return (self._grid, *self._nodes())
 
     @property
     def grid(self) -> np.ndarray:
@@ -149,7 +171,6 @@ class ImuKinematics:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if t.ndim != 1 or not np.all(np.isfinite(t)):
             raise InputError("t", "a finite 1-D array of query times", f"shape {t.shape}")
-        tg = self._grid
         eps = 1e-9
         if t.size and (t.min() < self.t0 - eps or t.max() > self.t_end + eps):
             raise InputError("t", f"query times in [{self.t0!r}, {self.t_end!r}]",
@@ -158,29 +179,39 @@ class ImuKinematics:
             from . import _kernels
             R, S, B = _kernels.eval_terms(np.ascontiguousarray(t), *self.arrays())
             return KinematicTerms(t - self.t0, R, S, B)
-        n = tg.shape[0]
-        if n == 1:
-            m = t.shape[0]
+        m = t.shape[0]
+        if self._grid.shape[0] == 1:
             return KinematicTerms(t - self.t0, np.broadcast_to(np.eye(3), (m, 3, 3)).copy(),
                                   np.zeros((m, 3)), np.zeros((m, 3, 3)))
-        k, d, R_t, y_t = self._partial_step(t)
-        Rk = self._R[k]
-        d2 = (d * d / 6.0)
-        S = self._Sy[k] + d[:, None] * self._Vy[k] + d2[:, None] * (2.0 * self._y[k] + y_t)
-        B = self._SR[k] + d[:, None, None] * self._VR[k] + d2[:, None, None] * (2.0 * Rk + R_t)
-        return KinematicTerms(t - self.t0, R_t, S, B)
+        k, d, R_t, Y_t = self._partial_step(t)
+        Y_k = self._Y[:, k]
+        SB = self._S[:, k] + d * self._V[:, k] + (d * d / 6.0) * (2.0 * Y_k + Y_t)
+        return KinematicTerms(t - self.t0, R_t.copy(), np.ascontiguousarray(SB[0:3].T),  # R_t: kept in the memo
+                              np.ascontiguousarray(SB[3:12].T).reshape(m, 3, 3))
 
     def _partial_step(self, t: np.ndarray):
-        """Node k with grid[k] <= t < grid[k+1], d = t - grid[k], R(t) and y(t) = R(t) f(t) from the
-        interpolated samples (the partial step of the module doc, step 4).  Needs >= 2 nodes."""
+        """Node k with grid[k] <= t < grid[k+1], d = t - grid[k], R(t) (n, 3, 3) and Y(t) = [R(t) f(t); R(t)]
+        (12, n) from the interpolated samples (the partial step of the module doc, step 4).  Needs >= 2 nodes."""
+        memo = self._step_memo
+        if memo is not None and memo[0].shape == t.shape and np.array_equal(memo[0], t):
+            return memo[1]
         tg = self._grid
-        k = np.clip(np.searchsorted(tg, t, side="right") - 1, 0, tg.shape[0] - 2)
-        d = np.clip(t - tg[k], 0.0, None)
-        a = (d / (tg[k + 1] - tg[k]))[:, None]
-        w_t = self._w[k] + a * (self._w[k + 1] - self._w[k])
-        f_t = self._f[k] + a * (self._f[k + 1] - self._f[k])
-        R_t = self._R[k] @ so3_exp(0.5 * (self._w[k] + w_t) * d[:, None])
-        return k, d, R_t, np.einsum("nij,nj->ni", R_t, f_t)
+        k = tg.searchsorted(t, side="right") - 1
+        np.minimum(k, tg.shape[0] - 2, out=k)
+        np.maximum(k, 0, out=k)
+        d = np.maximum(t - tg[k], 0.0)
+        a = d / (tg[k + 1] - tg[k])
+        wf_k = self._wf[:, k]
+        wf_t = wf_k + a * (self._wf[:, k + 1] - wf_k)
+        w_k, w_t = wf_k[0:3], wf_t[0:3]
+        R_k = np.ascontiguousarray(self._Y[3:12, k].T).reshape(-1, 3, 3)
+        R_t = R_k @ _so3_exp_rows(0.5 * (w_k + w_t) * d)
+        Y_t = np.empty((12, t.shape[0]))
+        Y_t[3:12] = R_t.reshape(-1, 9).T
+        Y_t[0:3] = np.einsum("ijn,jn->in", Y_t[3:12].reshape(3, 3, -1), wf_t[3:6])
+        # the solvers ask at() and velocity_terms() for the same times (global shutter: the frame times)
+        self._step_memo = (t.copy(), (k, d, R_t, Y_t))
+        return k, d, R_t, Y_t
 
     def velocity_terms(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(Vy (n, 3), VR (n, 3, 3)): single integrals of R f and R at absolute times t.
@@ -191,32 +222,122 @@ class ImuKinematics:
         if self.backend == "numba":
             from . import _kernels
             return _kernels.eval_velocity(np.ascontiguousarray(t), *self.arrays())
-        tg = self._grid
-        n = tg.shape[0]
-        if n == 1:
-            return np.zeros((t.shape[0], 3)), np.zeros((t.shape[0], 3, 3))
-        k, d, R_t, y_t = self._partial_step(t)
-        Vy = self._Vy[k] + 0.5 * d[:, None] * (self._y[k] + y_t)
-        VR = self._VR[k] + 0.5 * d[:, None, None] * (self._R[k] + R_t)
-        return Vy, VR
+        m = t.shape[0]
+        if self._grid.shape[0] == 1:
+            return np.zeros((m, 3)), np.zeros((m, 3, 3))
+        k, d, _, Y_t = self._partial_step(t)
+        V = self._V[:, k] + 0.5 * d * (self._Y[:, k] + Y_t)
+        return np.ascontiguousarray(V[0:3].T), np.ascontiguousarray(V[3:12].T).reshape(m, 3, 3)
 
     def linear_acceleration(self, g0: np.ndarray, acc_bias=None) -> np.ndarray:
         """(K, 3) linear acceleration R f + g0 (RCS, m/s^2) at the grid nodes."""
-        y = self._y
+        if self.backend == "numba":
+            R, y = self._R, self._y
+        else:
+            R, y = self._nodes()[2:4]
         if acc_bias is not None:
-            y = y - self._R @ np.asarray(acc_bias, dtype=float)
+            y = y - R @ np.asarray(acc_bias, dtype=float)
         return y + np.asarray(g0, dtype=float)
 
     @property
     def rotations(self) -> np.ndarray:
         """(K, 3, 3) IMU-to-RCS rotations at the grid nodes."""
-        return self._R
+        return self._R if self.backend == "numba" else self._nodes()[2]
+
+    def rotation_vectors(self) -> np.ndarray:
+        """(K, 3) rotation vectors (angle in [0, pi], rad) of the node rotations: Log(R_I(t_k))."""
+        if self._q is None:
+            return so3_log(self.rotations)
+        q = self._q
+        sign = np.where(q[0] < 0.0, -1.0, 1.0)  # q and -q are the same rotation: take w >= 0
+        w = q[0] * sign
+        v = q[1:4] * sign
+        s = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        small = s < 1e-12
+        scale = np.where(small, 2.0 / np.where(w < 1e-300, 1.0, w), 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
+        return (v * scale).T
 
 
-def _lerp_sample(imu: ImuData, t: float) -> tuple[np.ndarray, np.ndarray]:
+#: (9, 16) map from the products q_i q_j (i, j in w x y z, row-major) to R (row-major) of a unit quaternion
+_QUAT_TO_ROT = np.zeros((9, 16))
+for _r, _c, _terms in ((0, 0, ((0, 0, 1), (1, 1, 1), (2, 2, -1), (3, 3, -1))), (0, 1, ((1, 2, 2), (0, 3, -2))),
+                       (0, 2, ((1, 3, 2), (0, 2, 2))), (1, 0, ((1, 2, 2), (0, 3, 2))),
+                       (1, 1, ((0, 0, 1), (1, 1, -1), (2, 2, 1), (3, 3, -1))), (1, 2, ((2, 3, 2), (0, 1, -2))),
+                       (2, 0, ((1, 3, 2), (0, 2, -2))), (2, 1, ((2, 3, 2), (0, 1, 2))),
+                       (2, 2, ((0, 0, 1), (1, 1, -1), (2, 2, -1), (3, 3, 1)))):
+    for _i, _j, _v in _terms:
+        _QUAT_TO_ROT[3 * _r + _c, 4 * _i + _j] = _v
+
+#: (4, 16) Hamilton product: (a b)_i = sum_jk _HAMILTON[i, 4 j + k] a_j b_k  (w x y z)
+_HAMILTON = np.zeros((4, 16))
+for _i, _j, _k, _v in ((0, 0, 0, 1), (0, 1, 1, -1), (0, 2, 2, -1), (0, 3, 3, -1),
+                       (1, 0, 1, 1), (1, 1, 0, 1), (1, 2, 3, 1), (1, 3, 2, -1),
+                       (2, 0, 2, 1), (2, 1, 3, -1), (2, 2, 0, 1), (2, 3, 1, 1),
+                       (3, 0, 3, 1), (3, 1, 2, 1), (3, 2, 1, -1), (3, 3, 0, 1)):
+    _HAMILTON[_i, 4 * _j + _k] = _v
+
+
+def _so3_exp_rows(phi: np.ndarray) -> np.ndarray:
+    """(3, n) rotation vectors -> (n, 3, 3) rotations: Rodrigues' formula ``I + a K + b K^2`` with
+    ``K^2 = phi phi^T - |phi|^2 I`` (Taylor series below 1e-4 rad), as :func:`visfm_gtsam.lie.so3_exp`."""
+    x, y, z = phi
+    th2 = x * x + y * y + z * z
+    small = th2 < 1e-8  # |phi| < 1e-4
+    safe = np.sqrt(np.where(small, 1.0, th2))
+    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
+    R = np.empty((phi.shape[1], 3, 3))
+    xx, yy, zz = x * x, y * y, z * z
+    R[:, 0, 0] = 1.0 - b * (yy + zz)
+    R[:, 1, 1] = 1.0 - b * (xx + zz)
+    R[:, 2, 2] = 1.0 - b * (xx + yy)
+    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
+    ax, ay, az = a * x, a * y, a * z
+    R[:, 0, 1] = bxy - az
+    R[:, 1, 0] = bxy + az
+    R[:, 0, 2] = bxz + ay
+    R[:, 2, 0] = bxz - ay
+    R[:, 1, 2] = byz - ax
+    R[:, 2, 1] = byz + ax
+    return R
+
+
+def _quat_exp(phi: np.ndarray) -> np.ndarray:
+    """(3, n) rotation vectors -> (4, n) unit quaternions (w x y z)."""
+    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
+    th = np.sqrt(th2)
+    small = th < 1e-4
+    out = np.empty((4, phi.shape[1]))
+    np.cos(0.5 * th, out=out[0])
+    # sin(th/2)/th, Taylor series below 1e-4 rad (first omitted term th^4/3840 < 3e-20)
+    k = np.where(small, 0.5 - th2 / 48.0, np.sin(0.5 * th) / np.where(small, 1.0, th))
+    np.multiply(phi, k, out=out[1:4])
+    return out
+
+
+def _quat_cumprod(q: np.ndarray) -> np.ndarray:
+    """Inclusive prefix product ``q[:, 0] q[:, 1] ... q[:, k]`` of (4, n) quaternions, normalised.
+
+    Hillis-Steele scan: ceil(log2 n) passes, each one Hamilton product of every node with the node d
+    before it (the 16 component products, then one (4, 16) matrix product), instead of a Python loop over
+    samples; exact up to rounding because the product is associative.
+    """
+    out = q.copy()
+    n = out.shape[1]
+    d = 1
+    while d < n:
+        out[:, d:] = _HAMILTON @ (out[:, None, :n - d] * out[None, :, d:]).reshape(16, n - d)
+        d *= 2
+    out /= np.sqrt(np.einsum("in,in->n", out, out))
+    return out
+
+
+def _lerp_sample(imu: ImuData, t: float) -> np.ndarray:
+    """(6,) gyro and specific force linearly interpolated at time t (clamped to the samples)."""
     ts = imu.t
-    j = int(np.clip(np.searchsorted(ts, t, side="right") - 1, 0, ts.shape[0] - 2))
-    a = (t - ts[j]) / (ts[j + 1] - ts[j])
-    a = min(max(a, 0.0), 1.0)
-    return (imu.gyro[j] + a * (imu.gyro[j + 1] - imu.gyro[j]),
-            imu.acc[j] + a * (imu.acc[j + 1] - imu.acc[j]))
+    j = min(max(int(ts.searchsorted(t, side="right")) - 1, 0), ts.shape[0] - 2)
+    a = min(max((t - float(ts[j])) / float(ts[j + 1] - ts[j]), 0.0), 1.0)
+    out = np.empty(6)
+    out[0:3] = imu.gyro[j] + a * (imu.gyro[j + 1] - imu.gyro[j])
+    out[3:6] = imu.acc[j] + a * (imu.acc[j + 1] - imu.acc[j])
+    return out

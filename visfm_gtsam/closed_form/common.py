@@ -13,6 +13,7 @@ observations.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -41,14 +42,22 @@ class Prepared:
     cinv: np.ndarray       # (N,) observation -> pair
     n_c: np.ndarray        # (P,) observations per pair
     c_pair: np.ndarray     # (P, 3)
-    q: np.ndarray          # (N, 3) unit bearings in RCS
-    c: np.ndarray          # (N, 3)
-    dt: np.ndarray         # (N,)
+    q: np.ndarray          # (N, 3) unit bearings in RCS (a view of a (3, N) array)
     point_ids: np.ndarray  # (M,) sorted distinct ids
     pid_inv: np.ndarray    # (N,) observation -> point
     order: np.ndarray | None  # (N,) observations sorted by point (None: already sorted)
     starts: np.ndarray     # (M,) segment starts in the sorted order
     counts: np.ndarray     # (M,)
+
+    @functools.cached_property
+    def c(self) -> np.ndarray:
+        """(N, 3) ``c_ji = -R_I(t_ji) p_imu_cam - S(t_ji)`` (eq. 4) per observation."""
+        return self.c_pair[self.cinv]
+
+    @functools.cached_property
+    def dt(self) -> np.ndarray:
+        """(N,) observation times relative to t0, s."""
+        return self.dt_u[self.inv_u]
 
 
 def check_common_args(window, acc_bias, gravity, gyro_bias, kinematics):
@@ -112,11 +121,50 @@ def segment_sum(X: np.ndarray, prep: Prepared) -> np.ndarray:
     return np.add.reduceat(Xs, prep.starts, axis=0)
 
 
+def _groups(x: np.ndarray):
+    """(distinct values, inverse, counts) of a 1-D array, as ``np.unique`` returns them; by its runs
+    when ``x`` is already non-decreasing (observations stored time by time), without sorting."""
+    n = x.shape[0]
+    if n > 1 and bool(np.all(x[1:] >= x[:-1])):
+        new = np.empty(n, dtype=bool)
+        new[0] = True
+        np.not_equal(x[1:], x[:-1], out=new[1:])
+        starts = np.flatnonzero(new)
+        return x[starts], np.cumsum(new) - 1, np.diff(np.append(starts, n))
+    return np.unique(x, return_inverse=True, return_counts=True)
+
+
+def _point_index(pid: np.ndarray):
+    """(point_ids, pid_inv, order, starts, counts) of the observations' point ids (see :class:`Prepared`)."""
+    n = pid.shape[0]
+    if n > 1 and bool(np.all(pid[1:] >= pid[:-1])):
+        order = None
+        sp = pid
+    else:
+        # stable sort by id; ids within a span of 2^16 sort as uint16 (a radix sort, O(N))
+        lo = pid.min()
+        key = (pid - lo).astype(np.uint16) if int(pid.max() - lo) < 65536 else pid
+        order = np.argsort(key, kind="stable")
+        sp = pid[order]
+    new = np.empty(n, dtype=bool)
+    new[0] = True
+    np.not_equal(sp[1:], sp[:-1], out=new[1:])
+    starts = np.flatnonzero(new)
+    counts = np.diff(np.append(starts, n))
+    seg = np.cumsum(new) - 1
+    if order is None:
+        pid_inv = seg
+    else:
+        pid_inv = np.empty(n, dtype=seg.dtype)
+        pid_inv[order] = seg
+    return sp[starts], pid_inv, order, starts, counts
+
+
 def prepare(window: Window, kin) -> Prepared:
     obs = window.obs
     rig = window.rig
     t = obs.t
-    tu, inv_u, n_u = np.unique(t, return_inverse=True, return_counts=True)
+    tu, inv_u, n_u = _groups(t)
     terms = terms_at(kin, tu)
     R_u, S_u, B_u, dt_u = terms.R, terms.S, terms.B, np.asarray(terms.dt, dtype=float)
     C = len(rig)
@@ -126,48 +174,49 @@ def prepare(window: Window, kin) -> Prepared:
         n_c = n_u
         cam_of_pair = np.zeros(tu.shape[0], dtype=np.int64)
     else:
-        key = inv_u * C + obs.cam
-        uk, cinv, n_c = np.unique(key, return_inverse=True, return_counts=True)
+        uk, cinv, n_c = _groups(inv_u * C + obs.cam)
         combo_u = uk // C
         cam_of_pair = uk % C
     R_ic = rig.R_imu_cam
     p_ic = rig.p_imu_cam
     R_pair = R_u[combo_u] @ R_ic[cam_of_pair]                                   # camera-to-RCS
     c_pair = -np.einsum("nij,nj->ni", R_u[combo_u], p_ic[cam_of_pair]) - S_u[combo_u]
-    u = np.empty((t.shape[0], 3))
-    u[:, :2] = obs.xy
-    u[:, 2] = 1.0
-    u /= np.sqrt(np.einsum("ni,ni->n", u, u))[:, None]
-    q = np.einsum("nij,nj->ni", R_pair[cinv], u)
-    c = c_pair[cinv]
-    dt = dt_u[inv_u]
-    pid = obs.point_id
-    if pid.shape[0] > 1 and np.all(pid[1:] >= pid[:-1]):
-        order = None
-        change = np.flatnonzero(pid[1:] != pid[:-1]) + 1
-        starts = np.concatenate(([0], change))
-        point_ids = pid[starts]
-        counts = np.diff(np.concatenate((starts, [pid.shape[0]])))
-        pid_inv = np.repeat(np.arange(starts.shape[0]), counts)
-    else:
-        point_ids, pid_inv, counts = np.unique(pid, return_inverse=True, return_counts=True)
-        order = np.argsort(pid_inv, kind="stable")
-        starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    return Prepared(t.shape[0], dt_u, inv_u, n_u, R_u, B_u, S_u, combo_u, cinv, n_c, c_pair, q, c, dt,
+    # unit bearings q = R_pair (x, y, 1) / |(x, y, 1)| in the RCS (the pair's camera-to-RCS rotation); as
+    # rows (component x observation) so that every step runs along the observations
+    xy = obs.xy.T
+    inv_norm = 1.0 / np.sqrt(xy[0] * xy[0] + xy[1] * xy[1] + 1.0)
+    ux = xy[0] * inv_norm
+    uy = xy[1] * inv_norm
+    G = R_pair.reshape(-1, 9).T[:, cinv]                                        # (9, N): row 3 i + j is R_ij
+    qT = G[0::3] * ux
+    qT += G[1::3] * uy
+    qT += G[2::3] * inv_norm
+    point_ids, pid_inv, order, starts, counts = _point_index(obs.point_id)
+    return Prepared(t.shape[0], dt_u, inv_u, n_u, R_u, B_u, S_u, combo_u, cinv, n_c, c_pair, qT.T,
                     point_ids, pid_inv, order, starts, counts)
 
 
 # ------------------------------------------------------------------ diagnostics
 
 
-def parallax_deg(prep: Prepared) -> float:
-    """Median over points of twice the largest angle between a ray and the point's mean ray."""
-    qs = segment_sum(prep.q, prep)
-    qs /= np.maximum(np.linalg.norm(qs, axis=1, keepdims=True), 1e-300)
+def parallax_deg(prep: Prepared, q_sum: np.ndarray | None = None) -> float:
+    """Median over points of twice the largest angle between a ray and the point's mean ray.
+
+    q_sum: the per-point sums of the bearings (M, 3) when the caller has them already.
+    """
+    qs = segment_sum(prep.q, prep) if q_sum is None else q_sum
+    qs = qs / np.maximum(np.sqrt(np.einsum("mi,mi->m", qs, qs)), 1e-300)[:, None]
     cosang = np.einsum("ni,ni->n", prep.q, qs[prep.pid_inv])
     cs = cosang if prep.order is None else cosang[prep.order]
     per_point = np.arccos(np.clip(np.minimum.reduceat(cs, prep.starts), -1.0, 1.0))
-    return float(np.degrees(2.0 * np.median(per_point)))
+    return float(np.degrees(2.0 * _median(per_point)))
+
+
+def _median(x: np.ndarray) -> float:
+    """np.median of a 1-D array (the same value: the middle element, or the mean of the two)."""
+    s = np.sort(x)
+    n = s.shape[0]
+    return float(s[n // 2]) if n % 2 else float(0.5 * (s[n // 2 - 1] + s[n // 2]))
 
 
 def rotation_diagnostics(kin, R_at_obs_times: np.ndarray | None = None) -> tuple[float, float]:
@@ -177,20 +226,24 @@ def rotation_diagnostics(kin, R_at_obs_times: np.ndarray | None = None) -> tuple
     injected kinematics, over the rotations at the observation times.
     """
     if isinstance(kin, ImuKinematics):
-        R = kin.rotations
         if kin.backend == "numba":
             from .. import _kernels
-            mx, cov = _kernels.rotation_stats(R)
+            mx, cov = _kernels.rotation_stats(kin.rotations)
             ev = np.linalg.eigvalsh(cov)
             return float(np.degrees(mx)), float(np.degrees(2.0 * np.sqrt(max(ev[1], 0.0))))
-    else:
-        R = R_at_obs_times
-    if R is None or R.shape[0] == 0:
+        phi = kin.rotation_vectors()
+    elif R_at_obs_times is None or R_at_obs_times.shape[0] == 0:
         return float("nan"), float("nan")
-    phi = so3_log(R)
-    mx = float(np.linalg.norm(phi, axis=1).max())
-    ev = np.linalg.eigvalsh(np.cov(phi.T, bias=True)) if phi.shape[0] > 1 else np.zeros(3)
-    return float(np.degrees(mx)), float(np.degrees(2.0 * np.sqrt(max(ev[1], 0.0))))
+    else:
+        phi = so3_log(R_at_obs_times)
+    n = phi.shape[0]
+    mx = math.sqrt(float(np.einsum("ni,ni->n", phi, phi).max()))
+    if n > 1:
+        dev = phi - phi.mean(axis=0)
+        ev = np.linalg.eigvalsh(dev.T @ dev / n)
+    else:
+        ev = np.zeros(3)
+    return math.degrees(mx), math.degrees(2.0 * math.sqrt(max(float(ev[1]), 0.0)))
 
 
 def acc_excitation(kin, window: Window, b_a) -> float:

@@ -35,13 +35,19 @@ from ..types import ClosedFormResult, Window
 from ..backend import resolve
 from .common import (Prepared, acc_excitation, assemble, bias_basis, camera_positions, check_common_args,
                      cheirality_of, gravity_hint, inv_sym3, make_kinematics, parallax_deg, prepare,
-                     rotation_diagnostics, segment_sum)
+                     rotation_diagnostics)
 from .gates import QualityGates
 from .gravity import solve_reduced
 from .outliers import solve_with_outliers
 from .solvers import SolverSpec, register_solver
 
 __all__ = ["solve_p2o", "solve_p2o_residuals", "p2o_system", "P2O"]
+
+
+#: packed symmetric 3x3 (00, 01, 02, 11, 12, 22) and its unpacking to row-major 3x3
+_SYM_I = np.array([0, 0, 0, 1, 1, 2])
+_SYM_J = np.array([0, 1, 2, 1, 2, 2])
+_SYM_FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
 
 
 def p2o_system(prep: Prepared, nz: int):
@@ -54,20 +60,37 @@ def p2o_system(prep: Prepared, nz: int):
     measured to be *less* accurate on exact data: K = H F amplifies H's error
     along the rays of low-parallax points, which F^T H F does not see.)
     """
-    q, c, dt = prep.q, prep.c, prep.dt
+    return _p2o_system(prep, nz)[:4]
+
+
+def _p2o_system(prep: Prepared, nz: int):
+    """:func:`p2o_system` and the per-point sums of the bearings (M, 3) (for the parallax).
+
+    Per-observation quantities are rows (quantity x observation) in the order of the points, so that every
+    step is one numpy call along the observations and the per-point sums are one ``reduceat``.
+    """
     N = prep.n
-    half_dt2 = 0.5 * dt * dt
     biased = nz == 9
+    # per (time, camera) pair: dt, dt^2/2, c (and the bias basis Bt); per observation through its pair
+    tp = prep.dt_u[prep.combo_u]
+    hp = 0.5 * tp * tp
+    o = prep.order
+    pair = prep.cinv if o is None else prep.cinv[o]
+    q = prep.q.T if o is None else prep.q.T[:, o]                                # (3, N), sorted by point
+    dt = tp[pair]
+    h = hp[pair]
+    c = prep.c_pair.T[:, pair]
+    qc = np.einsum("in,in->n", q, c)
     if biased:
         Bu = bias_basis(prep)
+        Bt = Bu[prep.combo_u].reshape(-1, 9).T[:, pair]                        # (9, N) row-major Bt
     # w = V^T q per observation, (N, nz)
-    w = np.empty((N, nz))
-    w[:, 0:3] = dt[:, None] * q
-    w[:, 3:6] = half_dt2[:, None] * q
+    wT = np.empty((nz, N))
+    np.multiply(dt, q, out=wT[0:3])
+    np.multiply(h, q, out=wT[3:6])
     if biased:
-        B_obs = Bu[prep.inv_u]
-        w[:, 6:9] = -np.einsum("nji,nj->ni", B_obs, q)
-    qc = np.einsum("ni,ni->n", q, c)
+        wT[6:9] = -np.einsum("jin,jn->in", Bt.reshape(3, 3, N), q)
+    w = wT.T
     # sum V^T V per distinct time, sum V^T c per distinct (time, camera) pair
     tu, nu = prep.dt_u, prep.n_u.astype(float)
     A = np.zeros((nz, nz))
@@ -78,11 +101,10 @@ def p2o_system(prep: Prepared, nz: int):
     A[0:3, 0:3] = s2 * I3
     A[0:3, 3:6] = A[3:6, 0:3] = s3 * I3
     A[3:6, 3:6] = s4 * I3
-    tp = prep.dt_u[prep.combo_u]
     cw = prep.c_pair * prep.n_c.astype(float)[:, None]
     b = np.empty(nz)
     b[0:3] = tp @ cw
-    b[3:6] = (0.5 * tp * tp) @ cw
+    b[3:6] = hp @ cw
     if biased:
         A[0:3, 6:9] = -np.einsum("u,uij->ij", nu * tu, Bu)
         A[3:6, 6:9] = -np.einsum("u,uij->ij", nu * 0.5 * tu * tu, Bu)
@@ -92,43 +114,39 @@ def p2o_system(prep: Prepared, nz: int):
         b[6:9] = -np.einsum("pki,pk->i", Bu[prep.combo_u], cw)
     A -= w.T @ w
     b -= w.T @ qc
-    # per-point sums: [dt, dt^2/2, (B 9), q q^T (9), q w^T (3 nz), c (3), q qc (3)]
-    nb = 9 if biased else 0
-    X = np.empty((N, 2 + nb + 9 + 3 * nz + 6))
-    X[:, 0] = dt
-    X[:, 1] = half_dt2
-    o = 2
+    # per-point sums, rows: dt, dt^2/2, q q^T (6, packed), dt q q^T (6), dt^2/2 q q^T (6), c (3), q (q.c) (3),
+    # q (3) [, Bt (9), q w_b^T (9)] -- q w^T = [dt q q^T, dt^2/2 q q^T, q w_b^T]
+    X = np.empty((47 if biased else 29, N))
+    X[0] = dt
+    X[1] = h
+    np.multiply(q[_SYM_I], q[_SYM_J], out=X[2:8])
+    np.multiply(dt, X[2:8], out=X[8:14])
+    np.multiply(h, X[2:8], out=X[14:20])
+    X[20:23] = c
+    np.multiply(q, qc, out=X[23:26])
+    X[26:29] = q
     if biased:
-        X[:, o:o + 9] = B_obs.reshape(N, 9)
-        o += 9
-    X[:, o:o + 9] = (q[:, :, None] * q[:, None, :]).reshape(N, 9)
-    o += 9
-    X[:, o:o + 3 * nz] = (q[:, :, None] * w[:, None, :]).reshape(N, 3 * nz)
-    o += 3 * nz
-    X[:, o:o + 3] = c
-    X[:, o + 3:o + 6] = q * qc[:, None]
-    Y = segment_sum(X, prep)
-    M = Y.shape[0]
+        X[29:38] = Bt
+        np.multiply(q[:, None, :], wT[None, 6:9, :], out=X[38:47].reshape(3, 3, N))
+    Y = np.add.reduceat(X.ravel(), (np.arange(X.shape[0])[:, None] * N + prep.starts).ravel()).reshape(X.shape[0], -1)
+    M = Y.shape[1]
     idx = np.arange(3)
-    F = np.zeros((M, 3, nz))
-    F[:, idx, idx] = Y[:, 0:1]
-    F[:, idx, idx + 3] = Y[:, 1:2]
-    o = 2
+    F = np.empty((M, 3, nz))
+    F[:, :, 0:3] = -Y[8 + _SYM_FULL].T.reshape(M, 3, 3)
+    F[:, :, 3:6] = -Y[14 + _SYM_FULL].T.reshape(M, 3, 3)
+    F[:, idx, idx] += Y[0][:, None]
+    F[:, idx, idx + 3] += Y[1][:, None]
     if biased:
-        F[:, :, 6:9] = -Y[:, o:o + 9].reshape(M, 3, 3)
-        o += 9
-    Hinv = -Y[:, o:o + 9].reshape(M, 3, 3)
+        F[:, :, 6:9] = -(Y[29:38] + Y[38:47]).T.reshape(M, 3, 3)
+    Hinv = -Y[2 + _SYM_FULL].T.reshape(M, 3, 3)
     Hinv[:, idx, idx] += prep.counts[:, None]
-    o += 9
-    F -= Y[:, o:o + 3 * nz].reshape(M, 3, nz)
-    o += 3 * nz
-    e = Y[:, o:o + 3] - Y[:, o + 3:o + 6]
+    e = (Y[20:23] - Y[23:26]).T
     H = inv_sym3(Hinv)
     K = H @ F
     k = np.einsum("mij,mj->mi", H, e)
-    A -= np.einsum("mki,mkj->ij", F, K)
-    b -= np.einsum("mki,mk->i", F, k)
-    return A, b, K, k
+    A -= F.reshape(-1, nz).T @ K.reshape(-1, nz)
+    b -= F.reshape(-1, nz).T @ k.reshape(-1)
+    return A, b, K, k, Y[26:29].T
 
 
 def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
@@ -175,7 +193,7 @@ def solve_p2o_residuals(window: Window, *, acc_bias: bool = False, gravity: floa
     kin = make_kinematics(window, kinematics, bg, "numpy")
     t1 = time.perf_counter()
     prep = prepare(window, kin)
-    A, b, K, k = p2o_system(prep, nz)
+    A, b, K, k, q_sum = _p2o_system(prep, nz)
     t2 = time.perf_counter()
     sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
     points = K @ sol.z_internal - k
@@ -188,7 +206,8 @@ def solve_p2o_residuals(window: Window, *, acc_bias: bool = False, gravity: floa
     res = assemble(solver="p2o", window=window, z=sol.z, z_free=sol.z_free, cond=sol.cond,
                    point_ids=prep.point_ids, points=points, depths=depths, residual_rms=residual_rms,
                    acc_bias=acc_bias, gamma=gamma, gyro_bias=bg, gates=gates, solved=sol.ok and finite,
-                   cheirality=cheirality, parallax=parallax_deg(prep), rotation=rotation_diagnostics(kin, prep.R_u),
+                   cheirality=cheirality, parallax=parallax_deg(prep, q_sum),
+                   rotation=rotation_diagnostics(kin, prep.R_u),
                    excitation=acc_excitation(kin, window, sol.z[6:9] if acc_bias else None),
                    timings=(t_start, t1 - t_start, t2 - t1, t3 - t2, time.perf_counter() - t3))
     return res, r
