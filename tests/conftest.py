@@ -53,3 +53,38 @@ def backend(request, monkeypatch):
     monkeypatch.setenv("VISFM_BACKEND", request.param)
     assert resolve(None) == request.param
     return request.param
+
+
+def forbid_processes(monkeypatch) -> list:
+    """Make every way of starting a process fail the test (and record it)."""
+    import multiprocessing
+    import os
+    import subprocess
+
+    started = []
+
+    def refuse(*args, **kwargs):
+        started.append(args)
+        raise AssertionError(f"the library started a process: {args!r}")
+
+    monkeypatch.setattr(subprocess, "Popen", refuse)
+    monkeypatch.setattr(multiprocessing.Process, "start", refuse)
+    for name in ("fork", "forkpty", "posix_spawn", "posix_spawnp", "system", "spawnv", "spawnve", "execv"):
+        if hasattr(os, name):
+            monkeypatch.setattr(os, name, refuse)
+    return started
+
+
+def spy_kernel(monkeypatch) -> list:
+    """The calls of the compiled p2o kernel from now on (the compiled path is one call of it)."""
+    from visfm_gtsam import _kernels
+
+    calls = []
+    real = _kernels.p2o_solve
+
+    def spy(*args):
+        calls.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(_kernels, "p2o_solve", spy)
+    return calls

@@ -27,8 +27,8 @@ __version__ = "0.1.0"
 
 _logging.getLogger(__name__).addHandler(_logging.NullHandler())
 
-#: GTSAM-side names, imported on first use so that ``import visfm_gtsam`` (and the
-#: closed form) never imports gtsam.
+#: GTSAM-side names (and the kernels' warm-up, which imports the simulator), imported on
+#: first use so that ``import visfm_gtsam`` (and the closed form) never imports gtsam.
 _LAZY = {
     "refine": "graph.refine", "RefineConfig": "graph.refine", "RefineResult": "graph.refine",
     "IterationRecord": "graph.refine", "GraphConfig": "graph.build",
@@ -39,6 +39,7 @@ _LAZY = {
     "initialise_from": "vio.init_policy", "InitDecision": "vio.init_policy",
     "initialise_window": "vio.initialise", "InitOutcome": "vio.initialise",
     "load_recording": "recording", "Recording": "recording",
+    "warm_up": "warmup", "WarmUp": "warmup",
 }
 
 

@@ -9,29 +9,33 @@ ill-conditioned biased model; tested).
 Resolution order: the ``backend=`` argument, then the ``VISFM_BACKEND``
 environment variable, then automatic.  The automatic choice is made once per
 process, at the first call that needs it, and never changes afterwards (so
-what a process computes does not depend on how fast a compiler ran):
+what a process computes does not depend on what happened to the cache while it
+ran):
 
-* numba's on-disk cache already holds the compiled kernels (any run after the
-  first): ``"numba"``;
-* the cache is cold (the first run after an install): ``"numpy"`` for the whole
-  process, while a background process compiles the kernels (~20 s on a 2-core
-  machine, on the other core) into the cache, so that the next process starts
-  on ``"numba"``;
-* numba not importable: ``"numpy"``.
+* numba's on-disk cache holds the compiled kernels (after ``visfm warmup``, or
+  any earlier process that compiled them): ``"numba"``; the first call of the
+  process loads them from the cache (~1 s, once);
+* the cache is cold (the first run after an install, or after an upgrade that
+  changed ``_kernels.py``): ``"numpy"`` for the whole process.  Nothing is
+  compiled and no process is started: a library call does only what its caller
+  asked for, and the first call costs what every later numpy call costs;
+* numba not importable, or its cache cannot be read (numba internals differ
+  between versions): ``"numpy"``.
 
-:func:`visfm_gtsam.warmup.warm_up` compiles (or loads) the kernels in this process, now
-(it runs the solvers, a layer above this module, so it lives there); called before
-the first automatic resolution it fixes the automatic choice to ``"numba"``.
-Tests and benchmarks that compare backends pass ``backend=`` or set
-``VISFM_BACKEND`` instead of relying on the automatic choice.
+The kernels are compiled only when asked for: ``visfm warmup`` on the command
+line, or :func:`visfm_gtsam.warm_up` (``visfm_gtsam.warmup``; it runs the solvers,
+a layer above this module, so it lives there), which compiles them in the
+calling process (~20 s once on a 2-core machine) into numba's cache; called
+before the first automatic resolution it also fixes this process's automatic
+choice to ``"numba"``.  An explicit ``backend="numba"`` (or
+``VISFM_BACKEND=numba``) on a cold cache compiles each kernel in the calling
+process at its first use.  Tests and benchmarks that compare backends pass
+``backend=`` or set ``VISFM_BACKEND`` instead of relying on the automatic choice.
 """
 
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 from .errors import InputError
 
@@ -42,7 +46,6 @@ BACKENDS = ("numpy", "numba")
 _KERNELS = ("build_grid", "integrate", "eval_terms", "eval_velocity", "rotation_stats", "p2o_solve")
 _numba_ok: bool | None = None
 _auto: str | None = None          # decided automatic backend
-_warm_proc = None                 # background compilation process
 
 
 def numba_available() -> bool:
@@ -70,24 +73,10 @@ def kernels_cached() -> bool | None:
 
 def _auto_backend() -> str:
     """The automatic backend of this process: decided at the first call, then fixed (see the module doc)."""
-    global _auto, _warm_proc
-    if _auto is not None:
-        return _auto
-    cached = kernels_cached()
-    if cached is None or cached:
-        _auto = "numba"
-        return _auto
-    _auto = "numpy"
-    # compile for the next process; run from the folder that holds this very package, so that the child
-    # imports the same files (numba keys its cache by the module's path) and not e.g. a source tree in the
-    # current directory
-    root = Path(__file__).resolve().parent.parent
-    try:
-        _warm_proc = subprocess.Popen([sys.executable, "-c", "from visfm_gtsam.warmup import warm_up; warm_up()"],
-                                      cwd=root, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL)
-    except OSError:  # pragma: no cover - no subprocesses here: the next process compiles on first use
-        _warm_proc = None
+    global _auto
+    if _auto is None:
+        cached = kernels_cached()
+        _auto = "numba" if cached else "numpy"  # None (the cache cannot be read): nothing compiles implicitly
     return _auto
 
 

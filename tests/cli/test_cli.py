@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, forbid_processes
+from visfm_gtsam.backend import numba_available
 from visfm_gtsam.cli import main
 from visfm_gtsam.io import read_tum
 
@@ -116,3 +117,22 @@ def test_exit_codes_cross_the_process_boundary(argv, code):
         assert "usage" in r.stdout and not err
     else:
         assert len(err) == 1 and err[0].startswith("visfm: error:") and "Traceback" not in r.stderr
+
+
+@pytest.mark.skipif(not numba_available(), reason="numba not installed")
+def test_warmup_command_makes_the_compiled_path_the_automatic_one(monkeypatch, capsys):
+    """`visfm warmup` in a process that has not chosen yet: the kernels run here (no other process), and
+    backend=None resolves to numba afterwards; --json reports it on the last line."""
+    from visfm_gtsam import backend as be
+
+    started = forbid_processes(monkeypatch)
+    monkeypatch.delenv("VISFM_BACKEND", raising=False)
+    monkeypatch.setattr(be, "_auto", None)
+    monkeypatch.setattr(be, "kernels_cached", lambda: False)
+    assert main(["warmup", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["backend"] == "numba" and rep["compiled"] and rep["was_cached"] in (True, False) and rep["seconds"] > 0
+    assert be.resolve(None) == "numba" and started == []
+    monkeypatch.setattr(be, "_auto", None)
+    assert main(["warmup"]) == 0
+    assert "p2o kernels" in capsys.readouterr().out

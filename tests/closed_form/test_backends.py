@@ -11,7 +11,7 @@ from visfm_gtsam.closed_form.p2o import solve_p2o_residuals
 from visfm_gtsam.kinematics import ImuKinematics
 from visfm_gtsam.sim import ImuNoise
 
-from conftest import make_sequence
+from conftest import forbid_processes, make_sequence, spy_kernel
 
 pytestmark = pytest.mark.skipif(not numba_available(), reason="numba not installed")
 
@@ -124,41 +124,39 @@ def test_unknown_backend_is_an_input_error():
         resolve("fortran")
 
 
-class _FakeCompile:
-    """Stands in for the background compilation process: finishes when told to."""
-
-    def __init__(self, *args, **kwargs):
-        self.returncode = None
-
-    def poll(self):
-        return self.returncode
-
-
-def test_automatic_backend_is_decided_once_per_process(monkeypatch):
-    """Cold cache: numpy for the whole process, even after the background compilation has finished."""
+def test_cold_cache_is_numpy_for_the_process_and_starts_no_process(monkeypatch):
+    """No warm-up, cold cache: the automatic backend is numpy for the whole process, a solve runs on it, nothing
+    is compiled and no process is started -- also when the cache turns warm later in the process."""
     from visfm_gtsam import backend as be
 
-    started = []
-
-    def fake_popen(*args, **kwargs):
-        started.append(_FakeCompile())
-        return started[-1]
-
+    started = forbid_processes(monkeypatch)
     monkeypatch.delenv("VISFM_BACKEND", raising=False)
     monkeypatch.setattr(be, "_auto", None)
-    monkeypatch.setattr(be, "_warm_proc", None)
     monkeypatch.setattr(be, "kernels_cached", lambda: False)
-    monkeypatch.setattr(be.subprocess, "Popen", fake_popen)
-    assert resolve(None) == "numpy" and len(started) == 1   # compiles for the next process
-    started[0].returncode = 0                              # ... which has now finished
-    monkeypatch.setattr(be, "kernels_cached", lambda: True)
-    assert [resolve(None) for _ in range(3)] == ["numpy"] * 3 and len(started) == 1
-    be.mark_warm()                                         # a decision already taken is kept
+    seq = make_sequence(seed=67)
+    w = seq.window(20, 5, 3, rng=np.random.default_rng(8), sigma_px=0.3).window
+    assert resolve(None) == "numpy"
+    calls = spy_kernel(monkeypatch)
+    assert solve_p2o(w).ok and calls == []                 # the numpy reference served
+    monkeypatch.setattr(be, "kernels_cached", lambda: True)  # e.g. another process ran `visfm warmup` meanwhile
+    assert [resolve(None) for _ in range(3)] == ["numpy"] * 3
+    be.mark_warm()                                          # a decision already taken is kept
     assert resolve(None) == "numpy"
     # an explicit choice and the environment variable still win
     assert resolve("numba") == "numba"
     monkeypatch.setenv("VISFM_BACKEND", "numba")
     assert resolve(None) == "numba"
+    assert started == []
+
+
+def test_unreadable_cache_is_numpy(monkeypatch):
+    """numba's cache state cannot be read (other numba internals): numpy, nothing compiled implicitly."""
+    from visfm_gtsam import backend as be
+
+    monkeypatch.delenv("VISFM_BACKEND", raising=False)
+    monkeypatch.setattr(be, "_auto", None)
+    monkeypatch.setattr(be, "kernels_cached", lambda: None)
+    assert resolve(None) == "numpy"
 
 
 def test_warm_cache_decides_numba_and_warm_up_before_any_call_too(monkeypatch):

@@ -60,6 +60,5 @@ def run_demo(out="visfm_demo", plots: bool = True, progress: bool = True) -> int
     backend = resolve(None)
     print("(errors: means; ms/solve: median of the whole call; p2o backend: "
           + ("numba, compiled)" if backend == "numba" else
-             "numpy reference -- the compiled kernels are built in the background on a first run, the next "
-             "run uses them)"))
+             "numpy reference -- `visfm warmup` compiles the kernels once, later runs use them)"))
     return code

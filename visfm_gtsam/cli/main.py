@@ -1,6 +1,6 @@
 """``visfm`` command line: thin wrappers over library functions.
 
-Subcommands: ``demo``, ``init``, ``vio``, ``track``, ``experiment``.  Caller mistakes
+Subcommands: ``demo``, ``init``, ``vio``, ``track``, ``experiment``, ``warmup``.  Caller mistakes
 (:class:`InputError`, and argument vectors argparse refuses) print one line
 ``visfm: error: ...`` on stderr and exit with code 2; no traceback, no usage
 dump (``--help`` prints the usage).
@@ -185,6 +185,31 @@ def _add_experiment(sub):
     p.set_defaults(func=exp_cli.run)
 
 
+def _add_warmup(sub):
+    p = sub.add_parser("warmup", help="compile the p2o kernels (numba) into numba's cache, once after installing; "
+                                      "later processes use the compiled path")
+    p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
+    p.set_defaults(func=_run_warmup)
+
+
+def _run_warmup(args) -> int:
+    import json
+
+    from ..warmup import warm_up
+
+    r = warm_up()
+    if args.json:
+        print(json.dumps({"backend": r.backend, "seconds": r.seconds, "was_cached": r.was_cached,
+                          "compiled": r.compiled}))
+    elif not r.compiled:
+        print("numba is not installed: nothing to compile, the numpy reference serves")
+    else:
+        how = "loaded from numba's cache" if r.was_cached else "compiled into numba's cache"
+        print(f"p2o kernels {how} in {r.seconds:.1f} s; backend=None resolves to {r.backend!r} "
+              f"(later processes: 'numba' while the cache holds the kernels)")
+    return 0
+
+
 def _fail(msg: str) -> int:
     print(f"visfm: error: {msg}", file=sys.stderr)
     return 2
@@ -198,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_vio(sub)
     _add_track(sub)
     _add_experiment(sub)
+    _add_warmup(sub)
     return parser
 
 
