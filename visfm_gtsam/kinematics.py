@@ -184,8 +184,8 @@ class ImuKinematics:
             return KinematicTerms(t - self.t0, np.broadcast_to(np.eye(3), (m, 3, 3)).copy(),
                                   np.zeros((m, 3)), np.zeros((m, 3, 3)))
         k, d, R_t, Y_t = self._partial_step(t)
-        Y_k = self._Y[:, k]
-        SB = self._S[:, k] + d * self._V[:, k] + (d * d / 6.0) * (2.0 * Y_k + Y_t)
+        Y_k = self._Y.take(k, axis=1)
+        SB = self._S.take(k, axis=1) + d * self._V.take(k, axis=1) + (d * d / 6.0) * (2.0 * Y_k + Y_t)
         return KinematicTerms(t - self.t0, R_t.copy(), np.ascontiguousarray(SB[0:3].T),  # R_t: kept in the memo
                               np.ascontiguousarray(SB[3:12].T).reshape(m, 3, 3))
 
@@ -201,10 +201,10 @@ class ImuKinematics:
         np.maximum(k, 0, out=k)
         d = np.maximum(t - tg[k], 0.0)
         a = d / (tg[k + 1] - tg[k])
-        wf_k = self._wf[:, k]
-        wf_t = wf_k + a * (self._wf[:, k + 1] - wf_k)
+        wf_k = self._wf.take(k, axis=1)
+        wf_t = wf_k + a * (self._wf.take(k + 1, axis=1) - wf_k)
         w_k, w_t = wf_k[0:3], wf_t[0:3]
-        R_k = np.ascontiguousarray(self._Y[3:12, k].T).reshape(-1, 3, 3)
+        R_k = np.ascontiguousarray(self._Y[3:12].take(k, axis=1).T).reshape(-1, 3, 3)
         R_t = R_k @ _so3_exp_rows(0.5 * (w_k + w_t) * d)
         Y_t = np.empty((12, t.shape[0]))
         Y_t[3:12] = R_t.reshape(-1, 9).T
@@ -226,7 +226,7 @@ class ImuKinematics:
         if self._grid.shape[0] == 1:
             return np.zeros((m, 3)), np.zeros((m, 3, 3))
         k, d, _, Y_t = self._partial_step(t)
-        V = self._V[:, k] + 0.5 * d * (self._Y[:, k] + Y_t)
+        V = self._V.take(k, axis=1) + 0.5 * d * (self._Y.take(k, axis=1) + Y_t)
         return np.ascontiguousarray(V[0:3].T), np.ascontiguousarray(V[3:12].T).reshape(m, 3, 3)
 
     def linear_acceleration(self, g0: np.ndarray, acc_bias=None) -> np.ndarray:

@@ -52,7 +52,7 @@ class Prepared:
     @functools.cached_property
     def c(self) -> np.ndarray:
         """(N, 3) ``c_ji = -R_I(t_ji) p_imu_cam - S(t_ji)`` (eq. 4) per observation."""
-        return self.c_pair[self.cinv]
+        return self.c_pair.take(self.cinv, axis=0)
 
     @functools.cached_property
     def dt(self) -> np.ndarray:
@@ -117,7 +117,7 @@ def gravity_hint(prep: Prepared) -> np.ndarray:
 
 def segment_sum(X: np.ndarray, prep: Prepared) -> np.ndarray:
     """Per-point sums of per-observation rows X (N, ...) -> (M, ...)."""
-    Xs = X if prep.order is None else X[prep.order]
+    Xs = X if prep.order is None else X.take(prep.order, axis=0)
     return np.add.reduceat(Xs, prep.starts, axis=0)
 
 
@@ -187,7 +187,7 @@ def prepare(window: Window, kin) -> Prepared:
     inv_norm = 1.0 / np.sqrt(xy[0] * xy[0] + xy[1] * xy[1] + 1.0)
     ux = xy[0] * inv_norm
     uy = xy[1] * inv_norm
-    G = R_pair.reshape(-1, 9).T[:, cinv]                                        # (9, N): row 3 i + j is R_ij
+    G = R_pair.reshape(-1, 9).T.take(cinv, axis=1)                              # (9, N): row 3 i + j is R_ij
     qT = G[0::3] * ux
     qT += G[1::3] * uy
     qT += G[2::3] * inv_norm
@@ -206,7 +206,7 @@ def parallax_deg(prep: Prepared, q_sum: np.ndarray | None = None) -> float:
     """
     qs = segment_sum(prep.q, prep) if q_sum is None else q_sum
     qs = qs / np.maximum(np.sqrt(np.einsum("mi,mi->m", qs, qs)), 1e-300)[:, None]
-    cosang = np.einsum("ni,ni->n", prep.q, qs[prep.pid_inv])
+    cosang = np.einsum("ni,ni->n", prep.q, qs.take(prep.pid_inv, axis=0))
     cs = cosang if prep.order is None else cosang[prep.order]
     per_point = np.arccos(np.clip(np.minimum.reduceat(cs, prep.starts), -1.0, 1.0))
     return float(np.degrees(2.0 * _median(per_point)))
@@ -366,4 +366,4 @@ def camera_positions(prep: Prepared, z: np.ndarray) -> np.ndarray:
     pc = tp[:, None] * z[0:3] + (0.5 * tp * tp)[:, None] * z[3:6] - prep.c_pair
     if z.shape[0] == 9:
         pc -= prep.B_u[prep.combo_u] @ z[6:9]
-    return pc[prep.cinv]
+    return pc.take(prep.cinv, axis=0)

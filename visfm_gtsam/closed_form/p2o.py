@@ -76,14 +76,14 @@ def _p2o_system(prep: Prepared, nz: int):
     hp = 0.5 * tp * tp
     o = prep.order
     pair = prep.cinv if o is None else prep.cinv[o]
-    q = prep.q.T if o is None else prep.q.T[:, o]                                # (3, N), sorted by point
+    q = prep.q.T if o is None else prep.q.T.take(o, axis=1)                      # (3, N), sorted by point
     dt = tp[pair]
     h = hp[pair]
-    c = prep.c_pair.T[:, pair]
+    c = prep.c_pair.T.take(pair, axis=1)
     qc = np.einsum("in,in->n", q, c)
     if biased:
         Bu = bias_basis(prep)
-        Bt = Bu[prep.combo_u].reshape(-1, 9).T[:, pair]                        # (9, N) row-major Bt
+        Bt = Bu[prep.combo_u].reshape(-1, 9).T.take(pair, axis=1)              # (9, N) row-major Bt
     # w = V^T q per observation, (N, nz)
     wT = np.empty((nz, N))
     np.multiply(dt, q, out=wT[0:3])
@@ -197,7 +197,7 @@ def solve_p2o_residuals(window: Window, *, acc_bias: bool = False, gravity: floa
     t2 = time.perf_counter()
     sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
     points = K @ sol.z_internal - k
-    d = points[prep.pid_inv] - camera_positions(prep, sol.z)
+    d = points.take(prep.pid_inv, axis=0) - camera_positions(prep, sol.z)
     depths = np.einsum("ni,ni->n", prep.q, d)
     r = d - depths[:, None] * prep.q
     residual_rms = float(np.sqrt(np.einsum("ni,ni->", r, r) / r.shape[0]))
