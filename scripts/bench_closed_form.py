@@ -11,8 +11,8 @@ solver alike.  Prints:
    (the same on an idle machine; lower when other processes share the cores), its split from the solver's own
    diagnostics (IMU integration / build / solve incl. back-substitution / gates' numbers and
    evaluation) and the rest of the wall time (Python overhead: checks, result), o2o / solver, and
-   numpy / compiled (wall time of the numpy reference path of p2o against its compiled path, measured in the same
-   interleaved run);
+   numpy / compiled (the numpy reference path of p2o against its compiled path, measured in the same
+   interleaved run; wall time, and CPU time in parentheses);
 2. wall time versus the number of observations (500 ... 20 000) for the three solvers and a linear
    fit per solver (intercept, slope per observation, largest relative deviation from the line).
 
@@ -105,16 +105,18 @@ def main(argv=None) -> int:
         n_obs = int(np.median([len(w.obs) for w in ws]))
         med, split, cpu = time_calls(ws, solvers, args.repeat)
         ratio = med["p2o-numpy"] / med["p2o"] if "p2o" in med else float("nan")
+        ratio_cpu = cpu["p2o-numpy"] / cpu["p2o"] if "p2o" in cpu else float("nan")
         for name in solvers:
             s = split[name] * 1e3
             out(f"| {nf} | {n_obs} | {name} | {med[name] * 1e3:.3f} | {cpu[name] * 1e3:.3f} | {s[0]:.3f} | "
                 f"{s[1]:.3f} | {s[2]:.3f} | "
                 f"{s[3]:.3f} | {s[4]:.3f} | {med['o2o'] / med[name]:.2f} | "
-                + (f"{ratio:.2f} |" if name == "p2o-numpy" else "|"))
+                + (f"{ratio:.2f} (CPU {ratio_cpu:.2f}) |" if name == "p2o-numpy" else "|"))
         result["sizes"].append({"frames": nf, "points": n_points, "obs": n_obs,
                                 "ms": {k: v * 1e3 for k, v in med.items()},
                                 "cpu_ms": {k: v * 1e3 for k, v in cpu.items()},
-                                "o2o_over_p2o": med["o2o"] / med[main_name], "numpy_over_compiled": ratio})
+                                "o2o_over_p2o": med["o2o"] / med[main_name], "numpy_over_compiled": ratio,
+                                "numpy_over_compiled_cpu": ratio_cpu})
     if args.no_sweep:
         print(json.dumps(result))
         return 0
