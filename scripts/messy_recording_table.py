@@ -9,12 +9,13 @@
 3. ``visfm vio`` on both (the whole command, in a process of its own): exit code, frames skipped,
    wall time, the ATE of the final and online trajectories against the ground truth and the
    damaged / clean ratio (acceptance: <= 1.2).
-4. ``visfm init CLEAN --t0 T --json`` for T = ``--t0`` values, each a process of its own, after one
-   warm-up run (numba's cache and the OS file cache warm): wall time of the whole command
-   (acceptance: <= 3 s) and CPU time (user + system, which a loaded machine does not inflate as
-   much; the 1-minute load average is printed beside it), against the same window initialised on
-   the recording tracked from its first frame (``load_recording`` of the whole folder, the behaviour before ``visfm init`` tracked
-   only what its windows use): the answer's difference and each one's error against the truth.
+4. ``visfm init CLEAN --t0 T --json`` for T = ``--t0`` values, each a process of its own, after
+   ``visfm warmup`` and one warm-up run (numba's cache and the OS file cache warm): wall time of the
+   whole command (acceptance: <= 3 s) and CPU time (user + system, which a loaded machine does not
+   inflate as much; the 1-minute load average is printed beside it), against the same window
+   initialised on the recording tracked from its first frame (``load_recording`` of the whole
+   folder, the behaviour before ``visfm init`` tracked only what its windows use): the answer's
+   difference and each one's error against the truth.
 
 Prints one table per part and, as its last line, a JSON summary; writes ``WORKDIR/messy.json``.
 
@@ -175,7 +176,9 @@ def main(argv=None) -> int:
 
     gt = read_euroc(clean).ground_truth
     t0s = [float(x) for x in args.t0.split(",")]
-    init_cmd(clean, t0s[0])  # warm-up: numba cache, file cache
+    # warm: the compiled kernels in numba's cache (``visfm warmup``), then one run for the file cache
+    subprocess.run([sys.executable, "-m", "visfm_gtsam.cli", "warmup"], check=True, capture_output=True)
+    init_cmd(clean, t0s[0])
     full = load_recording(clean)  # tracked from the first frame: the behaviour before
     rows = []
     for T in t0s:
