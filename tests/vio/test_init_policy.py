@@ -207,3 +207,31 @@ def test_recheck_off():
     with pytest.raises(InputError) as exc:
         TimeOffsetConfig(recheck_frames=2)
     assert exc.value.field == "init.time_offset.recheck_frames"
+
+
+def test_the_smoother_continues_with_the_windows_imu_noise():
+    """An IMU 5x noisier than the stated (EuRoC's) noise: the accepted window's graph finds it
+    (imu_noise_scale > 1) and the smoother continues at that scale; ``init.hand_over_imu_noise=false``
+    keeps the stated noise in the smoother."""
+    noisy = ImuNoise(gyro_noise_density=5 * 1.7e-4, acc_noise_density=5 * 2e-3, gyro_random_walk=1.9e-5,
+                     acc_random_walk=3e-3, gyro_bias=NOISE.gyro_bias, acc_bias=NOISE.acc_bias)
+    s = simulate_stream(np.random.default_rng(8), duration=4.0, sigma_px=0.5, imu_noise=noisy)
+    stated = EUROC_IMU_NOISE
+    got = {}
+    for hand_over in (True, False):
+        cfg = VioConfig(init=InitConfig(**FAST, hand_over_imu_noise=hand_over,
+                                        time_offset=TimeOffsetConfig(estimate=False))).resolved(None)
+        pipe = VioPipeline(s.rig, s.imu, cfg)
+        for f in s.frames:
+            pipe.add_frame(f)
+            if pipe.smoother is not None:
+                break
+        assert pipe.init.policy == "closed_form"
+        got[hand_over] = (pipe.init.refine.imu_noise_scale, pipe.init.smoother_imu_noise_scale,
+                          pipe.smoother.config.imu)
+    scale, used, imu = got[True]
+    assert 2.0 < scale < 10.0, scale  # the window's estimate; measured 4.22 for the 5x noise
+    assert used == scale and imu.acc_noise_density == pytest.approx(scale * stated.acc_noise_density)
+    assert imu.gyro_random_walk == pytest.approx(scale * stated.gyro_random_walk)
+    scale_off, used_off, imu_off = got[False]
+    assert scale_off == pytest.approx(scale) and used_off == 1.0 and imu_off == cfg.smoother.imu

@@ -163,6 +163,9 @@ def summary_lines(run: VioRun) -> list[str]:
     std = "" if ini.time_offset_std is None else f" +- {ini.time_offset_std * 1e3:.2f} ms"
     lines.append(f"camera-IMU time offset: {ini.time_offset * 1e3:+.2f} ms{std} ({ini.time_offset_source}; "
                  "t_imu = t_cam + offset, applied to every frame)")
+    if ini.smoother_imu_noise_scale != 1.0:
+        lines.append(f"smoother IMU noise: {ini.smoother_imu_noise_scale:.1f}x the configured one (the accepted "
+                     "window's estimate; init.hand_over_imu_noise)")
     if run.time_offset_recheck is not None:
         lines.append(run.time_offset_recheck.note)
     for w in ini.warnings:

@@ -158,6 +158,10 @@ class InitConfig:
     tracks and 50 ms specific-force means varying less than ``static_vibration_acc_std`` m/s^2, or
     without tracks raw IMU standard deviations below ``static_acc_std`` m/s^2 and
     ``static_gyro_std`` rad/s.  max_attempts: closed-form attempts before giving up (None: no limit).
+    hand_over_imu_noise: the smoother of ``visfm vio`` continues with the IMU noise of the accepted
+    window's graph -- the stated noise times the window's estimated scale (``imu_noise_scale``,
+    docs/consistency.md; 1 when the window did not reject the stated noise) -- instead of the stated
+    noise alone.
     """
 
     window_frames: int = 15
@@ -180,6 +184,7 @@ class InitConfig:
     static_min_tracks: int = 10
     static_vibration_acc_std: float = 0.3
     max_attempts: int | None = None
+    hand_over_imu_noise: bool = True
 
     def __post_init__(self):
         check_int("init.window_frames", self.window_frames, minimum=3, expected="an integer >= 3")
@@ -196,7 +201,7 @@ class InitConfig:
         check_int("init.static_min_tracks", self.static_min_tracks, minimum=1)
         for name in ("static_window", "static_acc_std", "static_gyro_std", "static_px", "static_vibration_acc_std"):
             finite_scalar(f"init.{name}", getattr(self, name), positive=True)
-        for name in ("estimate_gyro_bias", "acc_bias", "static_init"):
+        for name in ("estimate_gyro_bias", "acc_bias", "static_init", "hand_over_imu_noise"):
             check_bool(f"init.{name}", getattr(self, name))
         if not isinstance(self.gates, QualityGates):
             raise InputError("init.gates", "a QualityGates", describe(self.gates))

@@ -35,7 +35,7 @@ import numpy as np
 
 from .._checks import describe
 from ..errors import InputError
-from ..graph.build import gravity_aligned_rotation
+from ..graph.build import gravity_aligned_rotation, scaled_imu_noise
 from ..states import StateTrajectory
 from ..types import Frame, ImuData, Rig
 from .config import InitConfig, VioConfig
@@ -63,7 +63,9 @@ class InitReport:
     initialisation (None for a static one); elapsed: s spent initialising; decision: the
     :class:`InitDecision` that accepted it (None for a static start); time_offset: the camera-IMU
     offset applied to the frames, s (Kalibr's sign, total); time_offset_std (s or None) and
-    time_offset_source ("estimated" | "calibration").
+    time_offset_source ("estimated" | "calibration"); smoother_imu_noise_scale: the factor on the
+    configured IMU noise the smoother runs with (``init.hand_over_imu_noise``: the accepted window's
+    estimate; 1 otherwise).
     """
 
     policy: str | None
@@ -76,6 +78,7 @@ class InitReport:
     time_offset: float = 0.0
     time_offset_std: float | None = None
     time_offset_source: str = "calibration"
+    smoother_imu_noise_scale: float = 1.0
 
     @property
     def window_t0(self) -> float | None:
@@ -270,12 +273,17 @@ class VioPipeline:
             out = dec.outcome
             rr = out.refine
             self._shift = dec.shift
-            self.smoother = VioSmoother.from_refine(rr, out.window, self.config.smoother)  # tracks may be dropped
+            sm_cfg = self.config.smoother
+            scale = float(rr.imu_noise_scale) if c.hand_over_imu_noise else 1.0
+            scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+            if scale != 1.0:  # the window's graph ran at the scaled noise: the smoother continues with it
+                sm_cfg = dataclasses.replace(sm_cfg, imu=scaled_imu_noise(sm_cfg.imu, scale))
+            self.smoother = VioSmoother.from_refine(rr, out.window, sm_cfg)  # tracks may be dropped
             self.smoother.add_imu(self.imu.t, self.imu.gyro, self.imu.acc)
             self.init = InitReport("closed_form", float(rr.keyframe_times[-1]), self._attempts, list(self._failures),
                                    outcome=out, elapsed=self._init_elapsed, decision=dec,
                                    time_offset=dec.time_offset, time_offset_std=dec.time_offset_std,
-                                   time_offset_source=dec.time_offset_source)
+                                   time_offset_source=dec.time_offset_source, smoother_imu_noise_scale=scale)
             return True
         if dec is not None and not dec.ok and not dec.pending:
             self._failures.append((self._frames[-1].t, dec.outcome.status, dec.outcome.reason))
