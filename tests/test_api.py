@@ -107,7 +107,7 @@ _RANK = {
     "sim": 2, "frontend": 2,
     "graph": 3,
     "vio": 4,
-    "recording": 5, "warmup": 5, "experiments": 5,
+    "recording": 5, "warmup": 5, "experiments": 5, "viewer": 5,
     "cli": 6,
 }
 

@@ -84,6 +84,14 @@ def _load_config(args):
     return load_vio_config(args.config, args.set)
 
 
+def _add_rerun(p):
+    p.add_argument("--rerun", nargs="?", const="", default=None, metavar="FILE.rrd",
+                   help="write a Rerun recording of the run (without FILE: open the viewer); needs the viewer "
+                        "extra: pip install \"visfm_gtsam[viewer]\"")
+    p.add_argument("--rerun-every", type=int, default=4, metavar="N",
+                   help="log the images and their tracks every N-th frame (default 4)")
+
+
 def _add_init(sub):
     from .init import InitDefaults
     d = InitDefaults()
@@ -102,6 +110,7 @@ def _add_init(sub):
                         f"window is refused or its gravity tilt std exceeds {d.max_tilt_std_deg:g} deg)")
     _add_source(p)
     _add_config(p)
+    _add_rerun(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.set_defaults(func=_run_init)
 
@@ -147,6 +156,7 @@ def _add_vio(sub):
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_source(p)
+    _add_rerun(p)
     p.set_defaults(func=_run_vio)
 
 
@@ -154,7 +164,8 @@ def _run_vio(args) -> int:
     from .vio import run_vio_command
     return run_vio_command(args.data, out=args.out, config_file=args.config, overrides=args.set,
                            plots=not args.no_plots, progress=not args.quiet, tracks=args.tracks,
-                           calib=args.calib, imu_calib=args.imu_calib, **_source_options(args))
+                           calib=args.calib, imu_calib=args.imu_calib, rerun=args.rerun, rerun_every=args.rerun_every,
+                           **_source_options(args))
 
 
 def _add_track(sub):

@@ -15,13 +15,15 @@ __all__ = ["run_vio_command"]
 
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
                     recording=None, print_fn=print, tracks: str = "auto", calib=None, imu_calib=None,
-                    strict: bool = False, max_imu_gap=None, cameras=None) -> int:
+                    strict: bool = False, max_imu_gap=None, cameras=None, rerun=None, rerun_every: int = 4) -> int:
     """``visfm vio``: load (tracks / calib / imu_calib / strict / max_imu_gap / cameras as
     :func:`load_recording`), run, write outputs, print a summary; returns the exit code.
 
     An error while the frames are read (e.g. a damaged image with ``strict``) ends the run there:
     what was estimated so far is written, marked partial (``# partial: stopped at t = ... s:
-    <reason>`` in the TUM files, a line of the summary), and the error is raised after it."""
+    <reason>`` in the TUM files, a line of the summary), and the error is raised after it.
+    rerun: a .rrd file to record the run into, "" to open a viewer, None for none; rerun_every: log the
+    images and tracks every this many frames (:mod:`visfm_gtsam.viewer`)."""
     from ..recording import load_recording
     from ..vio.config import load_vio_config
     from ..vio.pipeline import run_vio
@@ -29,6 +31,11 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
 
     cfg = load_vio_config(config_file, overrides)
     out = output_path(out)
+    if rerun is not None:
+        from ..viewer import ViewerConfig, require_rerun
+
+        require_rerun()
+        viewer_cfg = ViewerConfig(image_every=rerun_every)
     # images: the front end runs in its own process while the frames are consumed (one progress bar below)
     rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True,
                          frontend=cfg.frontend, strict=strict, max_imu_gap=max_imu_gap,
@@ -51,7 +58,16 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
         except VisfmError as exc:  # the run ends here; its estimates are written, then the error is raised
             stop["error"] = exc
 
-    run = run_vio(rec.imu, rec.rig, frames(), cfg, progress=bar, prior_offset=rec.time_offset)
+    logger = None
+    if rerun is not None:
+        from ..viewer import RunLogger
+
+        logger = RunLogger.for_recording(rec, rerun or None, spawn=not rerun, config=viewer_cfg)
+    try:
+        run = run_vio(rec.imu, rec.rig, frames(), cfg, progress=bar, prior_offset=rec.time_offset, observer=logger)
+    finally:
+        if logger is not None:
+            logger.close()
     partial = None
     if "error" in stop:
         partial = f"stopped at t = {stop.get('t', 0.0):.3f} s: {stop['error']}"
@@ -78,7 +94,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
             p_true = rec.truth.at(t[ok]).p_w
             print_fn(f"ATE against the ground truth (yaw + translation alignment): final estimate "
                      f"{ate_rmse(p_final[ok], p_true):.3f} m, online {ate_rmse(p_online[ok], p_true):.3f} m")
-    print_fn("outputs: " + ", ".join(str(v) for v in paths.values()))
+    print_fn("outputs: " + ", ".join(str(v) for v in paths.values()) + (f", {rerun}" if rerun else ""))
     if "error" in stop:
         raise stop["error"]
     return 0 if run.init.policy is not None else 1

@@ -46,7 +46,8 @@ from .initialise import InitOutcome
 from .interpolate import final_estimate
 from .smoother import FrameEstimate, VioSmoother, check_frame
 
-__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "TimeOffsetRecheck", "VioRun", "VioPipeline", "run_vio"]
+__all__ = ["InitPolicyConfig", "VioConfig", "InitReport", "TimeOffsetRecheck", "VioRun", "VioObserver", "VioPipeline",
+           "run_vio"]
 
 #: The former name of the ``init`` section's type.
 InitPolicyConfig = InitConfig
@@ -160,13 +161,42 @@ class VioRun:
         return np.array([e.update_time for e in self.estimates])
 
 
+class VioObserver:
+    """What a run reports as it goes, for a caller that shows or records it (e.g.
+    :class:`visfm_gtsam.viewer.RunLogger`, a Rerun recording).  Every method does nothing here:
+    subclass it and override what you need, then pass it as ``observer`` to :class:`VioPipeline`
+    or :func:`run_vio`.  Times are the data's clock from its start, s; the objects passed are the
+    pipeline's own (read them, do not change them)."""
+
+    def on_frame(self, frame: Frame) -> None:
+        """A validated frame, before the pipeline uses it (its times as the front end gave them)."""
+
+    def on_init_window(self, t: float, outcome: InitOutcome, attempt: dict) -> None:
+        """One initialisation window solved at the frame time ``t``: its :class:`InitOutcome` and the
+        policy's record (frames, window_s, status, tilt_std_deg)."""
+
+    def on_init(self, report: InitReport) -> None:
+        """The run initialised (static start or closed form, :class:`InitReport`)."""
+
+    def on_estimate(self, estimate: FrameEstimate, smoother: VioSmoother) -> None:
+        """The online estimate of a frame (after initialisation) and the smoother that made it."""
+
+    def on_run(self, run: VioRun) -> None:
+        """The run ended (:func:`run_vio` only): the whole :class:`VioRun`, smoothed trajectory included."""
+
+
 class VioPipeline:
     """Initialisation policy followed by the smoother, fed in time order."""
 
-    def __init__(self, rig: Rig, imu: ImuData, config: VioConfig = VioConfig(), *, prior_offset: float = 0.0):
+    def __init__(self, rig: Rig, imu: ImuData, config: VioConfig = VioConfig(), *, prior_offset: float = 0.0,
+                 observer: VioObserver | None = None):
         """config: the tree, resolved (:meth:`VioConfig.resolved`) by the caller when a calibration
         states the IMU noise; prior_offset: the camera-IMU offset the frames' times already include
-        (a calibration's ``timeshift_cam_imu``), s."""
+        (a calibration's ``timeshift_cam_imu``), s; observer: a :class:`VioObserver` told about every
+        frame, initialisation window and estimate (None: nobody)."""
+        if observer is not None and not isinstance(observer, VioObserver):
+            raise InputError("observer", "None or a VioObserver", describe(observer))
+        self.observer = observer if observer is not None else VioObserver()
         if not isinstance(rig, Rig):
             raise InputError("rig", "a Rig", type(rig).__name__)
         if not isinstance(imu, ImuData):
@@ -245,6 +275,7 @@ class VioPipeline:
         self.smoother.add_imu(imu.t, imu.gyro, imu.acc)
         self.init = InitReport("static", float(t), self._attempts, list(self._failures),
                                elapsed=self._init_elapsed, time_offset=self._prior_offset)
+        self.observer.on_init(self.init)
 
     # ---------------------------------------------------------------- dynamic
 
@@ -261,8 +292,11 @@ class VioPipeline:
         except InputError as exc:
             dec = None
             self._failures.append((self._frames[-1].t, "input", str(exc)))
-        self._attempts += sum(1 for k in list(self._memo)[n_before:] if k[0] == "window")
+        new = [k for k in list(self._memo)[n_before:] if k[0] == "window"]
+        self._attempts += len(new)
         t_now = float(self._frames[-1].t)
+        for k in new:
+            self.observer.on_init_window(t_now, *self._memo[k])
         if dec is not None and dec.ok and self._weak_since is None:
             self._weak_since = t_now
         waited = self._weak_since is not None and t_now - self._weak_since >= c.stream_max_wait - 1e-9
@@ -276,6 +310,7 @@ class VioPipeline:
                                    outcome=out, elapsed=self._init_elapsed, decision=dec,
                                    time_offset=dec.time_offset, time_offset_std=dec.time_offset_std,
                                    time_offset_source=dec.time_offset_source)
+            self.observer.on_init(self.init)
             return True
         if dec is not None and not dec.ok and not dec.pending:
             self._failures.append((self._frames[-1].t, dec.outcome.status, dec.outcome.reason))
@@ -347,6 +382,7 @@ class VioPipeline:
         """
         frame = self._check(frame)
         self._last_t = float(frame.t)
+        self.observer.on_frame(frame)
         if self.smoother is not None:
             zv = self.init.policy == "static" and self._static(frame.t)
             self._frames.append(frame)
@@ -360,7 +396,9 @@ class VioPipeline:
                 if f.t + self._shift > self.imu.t[-1] or f.t_obs.max(initial=f.t) + self._shift > self.imu.t[-1]:
                     return None
                 f = Frame(f.t + self._shift, f.cam, f.point_id, f.xy, f.t_obs + self._shift)
-            return self.smoother.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs, zero_velocity=zv)
+            est = self.smoother.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs, zero_velocity=zv)
+            self.observer.on_estimate(est, self.smoother)
+            return est
         t_start = time.perf_counter()
         self._frames.append(frame)
         self._n_frames += 1
@@ -376,7 +414,9 @@ class VioPipeline:
             if done:
                 self.init = dataclasses.replace(self.init, elapsed=self._init_elapsed)
         if done:
-            return self.smoother.estimate()
+            est = self.smoother.estimate()
+            self.observer.on_estimate(est, self.smoother)
+            return est
         return None
 
 
@@ -393,17 +433,19 @@ def _limit_tracks(frame: Frame, n: int | None) -> Frame:
 
 
 def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), progress=None, *,
-            prior_offset: float = 0.0) -> VioRun:
+            prior_offset: float = 0.0, observer: VioObserver | None = None) -> VioRun:
     """Run the pipeline over recorded frames (each with t, cam, point_id, xy, t_obs), in time order.
 
     frames: a sequence or any iterable of frames (e.g. a :class:`visfm_gtsam.recording.FrameStream`,
     consumed as it is produced).  config: the tree (resolve it with the recording's stated IMU noise:
     :meth:`VioConfig.resolved`).  progress: optional callable wrapping the frame iterable (e.g. tqdm).
     prior_offset: the camera-IMU offset the frame times already include, s (``Recording.time_offset``).
+    observer: a :class:`VioObserver` (e.g. :class:`visfm_gtsam.viewer.RunLogger`), also told about the
+    finished run (``on_run``).
     """
     from collections.abc import Iterable, Mapping
 
-    pipe = VioPipeline(rig, imu, config, prior_offset=prior_offset)
+    pipe = VioPipeline(rig, imu, config, prior_offset=prior_offset, observer=observer)
     if isinstance(frames, (str, bytes, Mapping)) or not isinstance(frames, Iterable):
         raise InputError("frames", "a sequence or iterable of Frame (t, cam, point_id, xy, t_obs) in time order",
                          describe(frames))
@@ -429,6 +471,8 @@ def run_vio(imu: ImuData, rig: Rig, frames, config: VioConfig = VioConfig(), pro
     smoothed = None
     if kfs is not None and estimates and len(kfs):
         smoothed = final_estimate(kfs, imu, StateTrajectory.from_states(estimates), config.gravity)
-    return VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
-                  data_duration=float(t_last - t_first) if t_first is not None else 0.0, stats=stats, keyframes=kfs,
-                  smoothed=smoothed, time_offset_recheck=pipe.time_offset_recheck)
+    run = VioRun(estimates=estimates, init=pipe.init, wall_time=wall,
+                 data_duration=float(t_last - t_first) if t_first is not None else 0.0, stats=stats, keyframes=kfs,
+                 smoothed=smoothed, time_offset_recheck=pipe.time_offset_recheck)
+    pipe.observer.on_run(run)
+    return run

@@ -609,6 +609,12 @@ class VioSmoother:
         """Number of variables (poses, velocities, biases, landmarks) currently in the smoother."""
         return int(self._isam.calculateEstimate().size())
 
+    def landmark_estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(point ids (n,), positions (n, 3) in the world, m) of the landmarks now in the smoother."""
+        vals = self._isam.calculateEstimate()
+        ids = np.array([p for p, tr in self._landmarks.tracks.items() if tr.in_graph and vals.exists(L(p))], np.int64)
+        return ids, np.array([vals.atPoint3(L(int(p))) for p in ids]).reshape(-1, 3)
+
     def covariance(self) -> dict:
         """Marginal covariances of the latest keyframe: pose (6x6), velocity (3x3), bias (6x6).
 
