@@ -67,7 +67,7 @@ def run_init(data, t0: float, *, frames: int | None = None, stride: int | None =
              acc_bias: bool | None = None, grow=_UNSET, max_tilt_std_deg: float | None = None,
              tracks: str = "auto", calib=None, imu_calib=None, config: VioConfig | None = None,
              progress=None, strict: bool = False, max_imu_gap=None, cameras=None,
-             refine_config: RefineConfig | None = None) -> InitRun:
+             refine_config: RefineConfig | None = None, rerun=None, rerun_every: int = 4) -> InitRun:
     """Initialise on the window starting at the first frame at or after t0 (what ``visfm init`` runs).
 
     config: the configuration tree (:class:`VioConfig`; its ``init`` section is the policy,
@@ -93,7 +93,8 @@ def run_init(data, t0: float, *, frames: int | None = None, stride: int | None =
     warnings; pixel_sigma and imu_noise_scale, LM's noise levels; plus details, among them ``tracks``: where the tracks
     came from, ``skipped_frames``: frames skipped for a damaged image (named in ``warnings``, as
     spans without tracks are), and ``attempts``: (frames, window_s, status, tilt_std_deg) per window
-    tried).
+    tried).  rerun: a .rrd file to record every window tried and the decision into ("" opens a viewer;
+    :func:`visfm_gtsam.viewer.record_init`), images and tracks every ``rerun_every`` frames.
     """
     if config is not None and not isinstance(config, VioConfig):
         raise InputError("config", "None or a VioConfig", describe(config))
@@ -175,6 +176,10 @@ def run_init(data, t0: float, *, frames: int | None = None, stride: int | None =
             rec = load(need)
             dec, cfg2, stride2, ba = decide(rec, frames, stride, memo)
         cfg, stride = cfg2, stride2
+    if rerun is not None:
+        from ..viewer import record_init
+
+        record_init(rerun, rec, dec, memo, rec.frame_index_at(t0), image_every=rerun_every)
     return InitRun(decision=dec, config=cfg, stride=stride, recording=rec, known_acc_bias=ba)
 
 

@@ -129,6 +129,10 @@ def _run_init(args) -> int:
         if ba is None or len(ba) != 3:
             raise InputError("--acc-bias", "three comma-separated numbers BX,BY,BZ", repr(args.acc_bias))
     kw = {"grow": ()} if args.no_grow else {}
+    if args.rerun is not None:
+        from ..viewer import require_rerun
+
+        require_rerun()
     cfg = _load_config(args)
     bar = None
     if sys.stderr.isatty():
@@ -138,7 +142,8 @@ def _run_init(args) -> int:
             return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="track")
     rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
                   do_refine=not args.no_refine, known_acc_bias=ba, tracks=args.tracks, calib=args.calib,
-                  imu_calib=args.imu_calib, config=cfg, progress=bar, **_source_options(args), **kw)
+                  imu_calib=args.imu_calib, config=cfg, progress=bar, rerun=args.rerun, rerun_every=args.rerun_every,
+                  **_source_options(args), **kw)
     if args.json:
         print(json.dumps(rep))
     else:

@@ -45,7 +45,7 @@ from ..vio.pipeline import VioObserver
 from ._rerun import require_rerun
 from .config import ViewerConfig
 
-__all__ = ["RunLogger", "TIMELINE", "COLORS"]
+__all__ = ["RunLogger", "record_init", "TIMELINE", "COLORS"]
 
 #: The timeline of every recording: the dataset's clock.
 TIMELINE = "time"
@@ -377,6 +377,9 @@ class RunLogger(VioObserver):
         from ..states import StateTrajectory
 
         z = np.zeros((len(ks), 3))
+        for k in ks:  # the rig at LM's keyframe poses
+            self._time(float(kt[k]))
+            self.stream.log("world/imu", rr.Transform3D(translation=p[k], mat3x3=R[k]))
         self._log_keyframes(StateTrajectory(kt[ks], R, p, z, z, z))
         self._log_truth(kt[ks], p)
 
@@ -435,3 +438,11 @@ class RunLogger(VioObserver):
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def record_init(path, recording, decision, memo: dict | None = None, i0: int = 0, *, image_every: int = 4) -> None:
+    """Record what ``visfm init`` decided on ``recording`` from frame ``i0`` into the .rrd file ``path``
+    ("" or None: open a viewer): :meth:`RunLogger.log_init_decision` with the windows in ``memo``."""
+    with RunLogger.for_recording(recording, path or None, spawn=not path,
+                                 config=ViewerConfig(image_every=image_every)) as log:
+        log.log_init_decision(decision, memo, recording.frames, i0)
