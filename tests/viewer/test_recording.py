@@ -195,3 +195,15 @@ def test_viewer_config_refuses_bad_values():
         ViewerConfig(image_every=0)
     with pytest.raises(InputError, match="viewer.images"):
         ViewerConfig(images="yes")
+
+
+@pytest.mark.parametrize("command", [["vio", "--out", "x.txt"], ["init", "--t0", "0", "--json"]])
+def test_rerun_without_a_file_and_without_a_display_asks_for_a_file(command, monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(sys, "platform", "linux")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.chdir(tmp_path)
+    assert main([*command, "--rerun"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("visfm: error: --rerun:") and ".rrd file" in err
+    assert not (tmp_path / "x.txt").exists()

@@ -132,7 +132,7 @@ def _run_init(args) -> int:
     if args.rerun is not None:
         from ..viewer import require_rerun
 
-        require_rerun()
+        require_rerun(spawn=not args.rerun)
     cfg = _load_config(args)
     bar = None
     if sys.stderr.isatty():

@@ -34,7 +34,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     if rerun is not None:
         from ..viewer import ViewerConfig, require_rerun
 
-        require_rerun()
+        require_rerun(spawn=not rerun)
         viewer_cfg = ViewerConfig(image_every=rerun_every)
     # images: the front end runs in its own process while the frames are consumed (one progress bar below)
     rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True,

@@ -30,8 +30,6 @@ time).  Entities (docs/viewer.md):
 
 from __future__ import annotations
 
-import os
-import sys
 import uuid
 from pathlib import Path
 
@@ -91,11 +89,7 @@ class RunLogger(VioObserver):
         if (path is None) == (not spawn):
             raise InputError("path", "a .rrd file to write, or None with spawn=True (open a viewer)",
                              f"path={path!r}, spawn={spawn!r}")
-        rr = require_rerun()
-        if spawn and sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
-                                                               or os.environ.get("WAYLAND_DISPLAY")):
-            raise InputError("--rerun", "a .rrd file to write (no display here to open the viewer on)",
-                             "no file name")
+        rr = require_rerun(spawn=spawn)
         self._rr = rr
         self.rig = rig
         self.config = config
