@@ -207,3 +207,25 @@ def test_rerun_without_a_file_and_without_a_display_asks_for_a_file(command, mon
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("visfm: error: --rerun:") and ".rrd file" in err
     assert not (tmp_path / "x.txt").exists()
+
+
+def test_the_docs_own_loop_example_runs_verbatim_and_records_it(tmp_path, monkeypatch):
+    """docs/viewer.md's "your own loop" block on the embedded real data: what it handed the logger is
+    what the file holds (the accepted state, one pose per estimate, the landmarks per keyframe)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[2] / "docs" / "viewer.md").read_text()
+    code = next(b for b in re.findall(r"```python\n(.*?)```", text, re.S) if "VioSmoother" in b)
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    exec(compile(code, "docs/viewer.md own-loop block", "exec"), ns)
+    rec, out = ns["rec"], ns["out"]
+    assert out.ok
+    d = read_recording(tmp_path / "mine.rrd")
+    frames = [f for f in rec.frames if out.refine.keyframe_times[-1] < f.t < 16.0]
+    assert np.array_equal(d["/scalars/tracks"].times, _ns([f.t + rec.t0_abs for f in frames]))
+    assert np.array_equal(d["/world/imu"].times, d["/scalars/tracks"].times)
+    g = np.array(d["/world/init/gravity"].columns["Arrows3D:vectors"][0])
+    assert g.shape == (2, 3) and np.all(g[:, 2] < 0)  # closed form and LM, pointing down in the world
+    assert len(d["/world/landmarks"]) >= 1 and len(d["/world/init/points/lm"].columns["Points3D:positions"][0]) > 0

@@ -48,6 +48,9 @@ __all__ = ["RunLogger", "record_init", "TIMELINE", "COLORS"]
 #: The timeline of every recording: the dataset's clock.
 TIMELINE = "time"
 
+#: Per-frame rows (poses, scalars) buffered per entity before they are sent as one column batch.
+_BATCH = 16
+
 #: Colours (RGB) of the track categories and estimates.
 COLORS = {"live": (40, 220, 40), "new": (255, 200, 0), "stereo": (0, 170, 255), "rejected": (255, 40, 40),
           "online": (255, 140, 0), "smoothed": (60, 120, 255), "final": (60, 120, 255), "truth": (200, 200, 200),
@@ -117,6 +120,7 @@ class RunLogger(VioObserver):
         self._online_kf: list = []
         self._time_offset = None
         self._frame_times: list = []
+        self._series: dict = {}  # entity -> (kind, [ns], [value]): per-frame rows sent in columns
         self._closed = False
         self._static()
 
@@ -160,7 +164,36 @@ class RunLogger(VioObserver):
             s.log(f"scalars/{k}", rr.SeriesLines(names=v), static=True)
 
     def _time(self, t: float) -> None:
-        self.stream.set_time(TIMELINE, timestamp=np.datetime64(int(round((t + self.t0_abs) * 1e9)), "ns"))
+        self.stream.set_time(TIMELINE, timestamp=np.datetime64(self._ns(t), "ns"))
+
+    def _ns(self, t: float) -> int:
+        return int(round((t + self.t0_abs) * 1e9))
+
+    def _push(self, entity: str, kind: str, t: float, value) -> None:
+        """A per-frame row (``kind`` "scalars": a vector; "pose": (R, p)), sent with the others of
+        its entity in one column batch (:meth:`_flush`): one call per entity every few frames costs
+        the run far less than one ``log`` per row."""
+        ent = self._series.setdefault(entity, (kind, [], []))
+        ent[1].append(self._ns(t))
+        ent[2].append(value)
+        if len(ent[1]) >= _BATCH:
+            self._flush()
+
+    def _flush(self) -> None:
+        """Send the buffered per-frame rows (on the timeline at their own times)."""
+        rr, s = self._rr, self.stream
+        for entity, (kind, ns, vals) in self._series.items():
+            if not ns:
+                continue
+            idx = [rr.TimeColumn(TIMELINE, timestamp=np.array(ns, np.int64).astype("datetime64[ns]"))]
+            if kind == "pose":
+                cols = rr.Transform3D.columns(mat3x3=np.array([v[0] for v in vals], float).reshape(-1, 3, 3),
+                                              translation=np.array([v[1] for v in vals], float).reshape(-1, 3))
+            else:
+                cols = rr.Scalars.columns(scalars=np.array(vals, float).reshape(len(ns), -1))
+            s.send_columns(entity, indexes=idx, columns=cols)
+            ns.clear()
+            vals.clear()
 
     # ------------------------------------------------------------------ frames
 
@@ -168,12 +201,11 @@ class RunLogger(VioObserver):
         """A frame's tracks (every frame: their number; every ``image_every`` frames: the images and
         the categorised track pixels).  rejected_px: the camera-0 pixels (n, 2) of the front end's
         RANSAC rejects in this frame, when the caller has them."""
-        rr, s = self._rr, self.stream
-        self._time(frame.t)
         self._frame_times.append(float(frame.t))
         ids0 = frame.point_id[frame.cam == 0]
-        s.log("scalars/tracks", rr.Scalars([float(np.unique(ids0).size)]))
+        self._push("scalars/tracks", "scalars", frame.t, [float(np.unique(ids0).size)])
         if self._n_frames % self.config.image_every == 0:
+            self._time(frame.t)
             self._log_tracks(frame, rejected_px)
         self._n_frames += 1
         self._prev_ids = np.unique(ids0)
@@ -213,15 +245,15 @@ class RunLogger(VioObserver):
         ``landmarks_every`` keyframes, the smoother's landmarks and smoothed keyframes (when
         ``smoother`` is given)."""
         rr, s, e = self._rr, self.stream, estimate
-        self._time(e.t)
-        s.log("world/imu", rr.Transform3D(translation=e.p_w, mat3x3=e.R_wb))
-        s.log("scalars/velocity", rr.Scalars(e.v_w))
-        s.log("scalars/acc_bias", rr.Scalars(e.acc_bias))
-        s.log("scalars/gyro_bias", rr.Scalars(e.gyro_bias))
+        self._push("world/imu", "pose", e.t, (e.R_wb, e.p_w))
+        self._push("scalars/velocity", "scalars", e.t, e.v_w)
+        self._push("scalars/acc_bias", "scalars", e.t, e.acc_bias)
+        self._push("scalars/gyro_bias", "scalars", e.t, e.gyro_bias)
         if e.update_time > 0:
-            s.log("scalars/update_ms", rr.Scalars([1e3 * e.update_time]))
+            self._push("scalars/update_ms", "scalars", e.t, [1e3 * e.update_time])
         if not e.keyframe:
             return
+        self._time(e.t)
         self._online_kf.append(np.asarray(e.p_w, float))
         if self._time_offset is not None:
             s.log("scalars/time_offset_ms", rr.Scalars([1e3 * self._time_offset]))
@@ -424,6 +456,7 @@ class RunLogger(VioObserver):
         if self._closed:
             return
         self._closed = True
+        self._flush()
         self.stream.flush()
         self.stream.disconnect()
 
