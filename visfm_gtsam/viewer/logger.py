@@ -256,19 +256,19 @@ class RunLogger(VioObserver):
         self._time(e.t)
         self._online_kf.append(np.asarray(e.p_w, float))
         if self._time_offset is not None:
-            s.log("scalars/time_offset_ms", rr.Scalars([1e3 * self._time_offset]))
+            self._push("scalars/time_offset_ms", "scalars", e.t, [1e3 * self._time_offset])
         if self._n_keyframes % self.config.landmarks_every == 0:
             s.log("world/trajectory/online", rr.LineStrips3D([np.array(self._online_kf)], colors=COLORS["online"],
                                                              radii=0.004))
             if smoother is not None:
-                self._log_smoother(smoother)
+                self._log_smoother(smoother, e.t)
         self._n_keyframes += 1
 
-    def _log_smoother(self, smoother) -> None:
+    def _log_smoother(self, smoother, t: float) -> None:
         rr, s = self._rr, self.stream
         ids, pts = smoother.landmark_estimates()
         s.log("world/landmarks", rr.Points3D(pts, colors=COLORS["landmarks"], radii=0.01))
-        s.log("scalars/landmarks", rr.Scalars([float(ids.size)]))
+        self._push("scalars/landmarks", "scalars", t, [float(ids.size)])
         self._log_keyframes(smoother.keyframe_states())
 
     def _log_keyframes(self, kfs) -> None:
