@@ -9,8 +9,8 @@ stage of the pipeline imports this package: the pipeline talks to it through
 
 from ._rerun import INSTALL_HINT, require_rerun
 from .config import ViewerConfig
-from .logger import COLORS, TIMELINE, RunLogger, record_init
+from .logger import COLORS, TIMELINE, RunLogger, default_blueprint, record_init
 from .readback import EntityData, read_recording
 
-__all__ = ["RunLogger", "record_init", "ViewerConfig", "read_recording", "EntityData", "require_rerun",
-           "INSTALL_HINT", "TIMELINE", "COLORS"]
+__all__ = ["RunLogger", "record_init", "default_blueprint", "ViewerConfig", "read_recording", "EntityData",
+           "require_rerun", "INSTALL_HINT", "TIMELINE", "COLORS"]

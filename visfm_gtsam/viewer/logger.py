@@ -43,7 +43,7 @@ from ..vio.pipeline import VioObserver
 from ._rerun import require_rerun
 from .config import ViewerConfig
 
-__all__ = ["RunLogger", "record_init", "TIMELINE", "COLORS"]
+__all__ = ["RunLogger", "record_init", "default_blueprint", "TIMELINE", "COLORS"]
 
 #: The timeline of every recording: the dataset's clock.
 TIMELINE = "time"
@@ -55,6 +55,25 @@ _BATCH = 16
 COLORS = {"live": (40, 220, 40), "new": (255, 200, 0), "stereo": (0, 170, 255), "rejected": (255, 40, 40),
           "online": (255, 140, 0), "smoothed": (60, 120, 255), "final": (60, 120, 255), "truth": (200, 200, 200),
           "landmarks": (230, 230, 230), "closed_form": (255, 120, 0), "lm": (40, 120, 255)}
+
+
+def default_blueprint(n_cameras: int, *, eye_controls=None):
+    """The layout a recording carries: the 3-D world above the ``n_cameras`` images, the time series
+    and the initialisation log on the right.  eye_controls: a ``rerun.blueprint.EyeControls3D`` for the
+    3-D view (None: the viewer's own choice).  Save it (``.save(application_id="visfm_gtsam", path=...)``)
+    and open it with a recording to change how the viewer shows it."""
+    import rerun.blueprint as rrb
+
+    cams = [rrb.Spatial2DView(origin=f"world/imu/cam{i}", name=f"cam{i}") for i in range(n_cameras)]
+    series = [rrb.TimeSeriesView(origin=f"scalars/{s}", name=s) for s in
+              ("velocity", "acc_bias", "gyro_bias", "time_offset_ms", "update_ms", "tracks")]
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(origin="world", name="world", eye_controls=eye_controls),
+                         rrb.Horizontal(*cams), row_shares=[3, 2]),
+            rrb.Vertical(*series, rrb.TextLogView(origin="init", name="initialisation")),
+            column_shares=[3, 2]),
+        collapse_panels=True)
 
 
 def _cone(apex, axis, length, half_angle, n=24):
@@ -134,18 +153,7 @@ class RunLogger(VioObserver):
     # ------------------------------------------------------------------ set-up
 
     def _blueprint(self):
-        import rerun.blueprint as rrb
-
-        cams = [rrb.Spatial2DView(origin=f"world/imu/cam{i}", name=f"cam{i}") for i in range(len(self.rig))]
-        series = [rrb.TimeSeriesView(origin=f"scalars/{s}", name=s) for s in
-                  ("velocity", "acc_bias", "gyro_bias", "time_offset_ms", "update_ms", "tracks")]
-        return rrb.Blueprint(
-            rrb.Horizontal(
-                rrb.Vertical(rrb.Spatial3DView(origin="world", name="world"), rrb.Horizontal(*cams),
-                             row_shares=[3, 2]),
-                rrb.Vertical(*series, rrb.TextLogView(origin="init", name="initialisation")),
-                column_shares=[3, 2]),
-            collapse_panels=True)
+        return default_blueprint(len(self.rig))
 
     def _static(self):
         rr, s = self._rr, self.stream
