@@ -84,6 +84,14 @@ def _load_config(args):
     return load_vio_config(args.config, args.set)
 
 
+def _add_rerun(p):
+    p.add_argument("--rerun", nargs="?", const="", default=None, metavar="FILE.rrd",
+                   help="write a Rerun recording of the run (without FILE: open the viewer); needs the viewer "
+                        "extra: pip install \"visfm_gtsam[viewer]\"")
+    p.add_argument("--rerun-every", type=int, default=4, metavar="N",
+                   help="log the images and their tracks every N-th frame (default 4)")
+
+
 def _add_init(sub):
     from .init import InitDefaults
     d = InitDefaults()
@@ -102,6 +110,7 @@ def _add_init(sub):
                         f"window is refused or its gravity tilt std exceeds {d.max_tilt_std_deg:g} deg)")
     _add_source(p)
     _add_config(p)
+    _add_rerun(p)
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.set_defaults(func=_run_init)
 
@@ -120,6 +129,10 @@ def _run_init(args) -> int:
         if ba is None or len(ba) != 3:
             raise InputError("--acc-bias", "three comma-separated numbers BX,BY,BZ", repr(args.acc_bias))
     kw = {"grow": ()} if args.no_grow else {}
+    if args.rerun is not None:
+        from ..viewer import require_rerun
+
+        require_rerun(spawn=not args.rerun)
     cfg = _load_config(args)
     bar = None
     if sys.stderr.isatty():
@@ -129,7 +142,8 @@ def _run_init(args) -> int:
             return tqdm(it, unit="frame", file=sys.stderr, leave=False, desc="track")
     rep = init_at(args.data, args.t0, frames=args.frames, stride=args.stride, solver=args.solver,
                   do_refine=not args.no_refine, known_acc_bias=ba, tracks=args.tracks, calib=args.calib,
-                  imu_calib=args.imu_calib, config=cfg, progress=bar, **_source_options(args), **kw)
+                  imu_calib=args.imu_calib, config=cfg, progress=bar, rerun=args.rerun, rerun_every=args.rerun_every,
+                  **_source_options(args), **kw)
     if args.json:
         print(json.dumps(rep))
     else:
@@ -147,6 +161,7 @@ def _add_vio(sub):
     p.add_argument("--no-plots", action="store_true")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_source(p)
+    _add_rerun(p)
     p.set_defaults(func=_run_vio)
 
 
@@ -154,7 +169,8 @@ def _run_vio(args) -> int:
     from .vio import run_vio_command
     return run_vio_command(args.data, out=args.out, config_file=args.config, overrides=args.set,
                            plots=not args.no_plots, progress=not args.quiet, tracks=args.tracks,
-                           calib=args.calib, imu_calib=args.imu_calib, **_source_options(args))
+                           calib=args.calib, imu_calib=args.imu_calib, rerun=args.rerun, rerun_every=args.rerun_every,
+                           **_source_options(args))
 
 
 def _add_track(sub):
