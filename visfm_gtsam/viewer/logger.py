@@ -319,6 +319,16 @@ class RunLogger(VioObserver):
         if report.outcome is not None:
             self.log_outcome(report.outcome)
 
+    def on_time_offset(self, recheck) -> None:
+        """The time offset estimated again on a longer window (:class:`TimeOffsetRecheck`): a text entry,
+        and the offset scalar from then on when it was applied."""
+        rr, s = self._rr, self.stream
+        self._time(recheck.t)
+        if recheck.applied:
+            self._time_offset = float(recheck.time_offset)
+            s.log("scalars/time_offset_ms", rr.Scalars([1e3 * self._time_offset]))
+        s.log("init/time_offset_recheck", rr.TextLog(recheck.note, level="INFO"))
+
     def log_outcome(self, outcome) -> None:
         """An accepted :class:`InitOutcome` in the world, at the time of its last keyframe: gravity and
         velocity from the closed form and from LM side by side, the cone of LM's tilt std, the ellipsoid

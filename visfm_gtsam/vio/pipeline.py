@@ -181,6 +181,10 @@ class VioObserver:
     def on_init(self, report: InitReport) -> None:
         """The run initialised (static start or closed form, :class:`InitReport`)."""
 
+    def on_time_offset(self, recheck: TimeOffsetRecheck) -> None:
+        """The time offset was estimated again on a longer window (:class:`TimeOffsetRecheck`; applied to
+        the frames after ``recheck.t`` when ``recheck.applied``)."""
+
     def on_estimate(self, estimate: FrameEstimate, smoother: VioSmoother) -> None:
         """The online estimate of a frame (after initialisation) and the smoother that made it."""
 
@@ -356,6 +360,7 @@ class VioPipeline:
                 observable, reason = False, str(exc)
         if not observable:
             self.time_offset_recheck = TimeOffsetRecheck(t, span, before, before, None, False, reason, False, est)
+            self.observer.on_time_offset(self.time_offset_recheck)
             return
         new = float(est.time_offset)
         significant = abs(new - before) > max(tc.min_shift, tc.significance * est.std)
@@ -367,6 +372,7 @@ class VioPipeline:
         reason = "" if in_order or not significant else "a change larger than half the frame interval backwards"
         self.time_offset_recheck = TimeOffsetRecheck(t, span, before, new, float(est.std), True, reason, applied,
                                                      est)
+        self.observer.on_time_offset(self.time_offset_recheck)
 
     # ---------------------------------------------------------------- frames
 
