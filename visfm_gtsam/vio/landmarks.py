@@ -20,6 +20,8 @@ observations reach the graph (:meth:`Landmarks.observe`); the smoother turns its
 4. Fixed lag: a graph landmark belongs to the keyframe of its newest factor (:attr:`Admission.restamped`
    lists the landmarks whose newest factor moved to this keyframe); when that keyframe leaves the window
    its landmarks are forgotten (:meth:`Landmarks.leave`: a point seen again later starts a new track).
+   The keyframes of each graph landmark's factors are kept too (:meth:`Landmarks.on_keyframe`), so that
+   the smoother can keep a keyframe whose landmarks are still observed (``SmootherConfig.max_lag_factor``).
 5. Held-back tracks not seen for ``lm_horizon_kf`` x ``keyframes.max_dt`` are dropped
    (:meth:`Landmarks.drop_stale`).
 
@@ -154,6 +156,7 @@ class Landmarks:
         self._fixed_lag = bool(fixed_lag)
         self.tracks: dict[int, Track] = {}
         self._by_kf: dict[int, set] = {}  # fixed lag: graph landmarks by the keyframe of their newest factor
+        self._on_kf: dict[int, set] = {}  # fixed lag: graph landmarks with a factor on each window keyframe
         self._n_in_graph = 0
 
     @property
@@ -161,12 +164,28 @@ class Landmarks:
         """Number of landmarks in the graph."""
         return self._n_in_graph
 
-    def add_graph_landmark(self, p: int, k: int) -> None:
-        """Landmark p is already in the graph (a refined window) with its newest factor on keyframe k."""
+    def add_graph_landmark(self, p: int, k: int, keyframes=()) -> None:
+        """Landmark p is already in the graph (a refined window) with its newest factor on keyframe k and
+        factors on ``keyframes`` (k included or not)."""
         self.tracks[p] = Track(in_graph=True, last_kf=k)
         self._n_in_graph += 1
         if self._fixed_lag:
             self._by_kf.setdefault(k, set()).add(p)
+            for kk in set(keyframes) | {k}:
+                self._on_kf.setdefault(kk, set()).add(p)
+
+    def last_keyframe(self, p: int) -> int | None:
+        """The keyframe of graph landmark p's newest factor (None if p is not in the graph)."""
+        tr = self.tracks.get(p)
+        return tr.last_kf if tr is not None and tr.in_graph else None
+
+    def newest_on(self, k: int) -> set:
+        """Fixed lag: the graph landmarks whose newest factor is on keyframe k (they leave with it)."""
+        return self._by_kf.get(k, set())
+
+    def on_keyframe(self, k: int) -> set:
+        """Fixed lag: the graph landmarks with a factor on keyframe k (empty once k has left)."""
+        return self._on_kf.get(k, set())
 
     def observe(self, k: int, cam, pid, xy, sensor: list, kf_t: dict, pose_k: gtsam.Pose3,
                 pose_of: Callable[[int], gtsam.Pose3], point_of: Callable[[int], np.ndarray]) -> Admission:
@@ -193,6 +212,8 @@ class Landmarks:
                     continue
                 out.factors.append((xy[n], ci, k, p, sensor[n]))
                 self._restamp(p, tr, k, out)
+                if self._fixed_lag:
+                    self._on_kf.setdefault(k, set()).add(p)
                 continue
             if tr.obs and tr.obs[0].k not in kf_t:  # observations from keyframes that left the window
                 tr.obs = [o for o in tr.obs if o.k in kf_t]
@@ -209,6 +230,9 @@ class Landmarks:
                 continue
             out.new_points[p] = pt
             out.factors.extend((o.xy, o.cam, o.k, p, o.sensor) for o in tr.obs)
+            if self._fixed_lag:
+                for o in tr.obs:
+                    self._on_kf.setdefault(o.k, set()).add(p)
             tr.in_graph = True
             tr.obs = []
             self._n_in_graph += 1
@@ -235,6 +259,8 @@ class Landmarks:
                 del self.tracks[p]
                 self._n_in_graph -= 1
                 n += 1
+        for k in keyframes:
+            self._on_kf.pop(k, None)
         return n
 
     def drop_stale(self, horizon: float, kf_t: dict) -> None:

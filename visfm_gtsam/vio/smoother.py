@@ -61,7 +61,18 @@ admission of landmarks).
    forgotten (a landmark seen again later starts a new track under the same
    key), and the IMU buffer keeps only samples from the newest keyframe on,
    so the smoother's own bookkeeping is bounded too (plus 22 floats per
-   keyframe for :meth:`VioSmoother.keyframe_states`).  Gauge: the marginal
+   keyframe for :meth:`VioSmoother.keyframe_states`).  Live landmarks
+   (``max_lag_factor``; by default 3 with one camera, 1 -- off -- with
+   more): a keyframe older than the lag is kept while it holds a factor of a
+   landmark still being observed (its newest factor within the lag), up to
+   ``max_lag_factor`` x the lag; the window stays contiguous (the first
+   keyframe kept keeps the newer ones).  gtsam marginalises by timestamp, so
+   the kept keyframes' states, and the landmarks whose newest factor is on
+   one of them, are re-stamped at the lag's horizon on every update (a
+   landmark still leaves with the keyframe of its newest factor).  On
+   monocular data this is what keeps a long track's first observations
+   relinearisable instead of frozen in the marginal factor (measured:
+   docs/long_runs.md).  Gauge: the marginal
    factor carries the start prior's position and yaw ever more weakly (VIO
    cannot observe them), which leaves the window's system badly conditioned
    (ever worse as the run goes on, until iSAM2 reports "indeterminate" systems);
@@ -98,9 +109,15 @@ from ..states import StateTrajectory
 from .keyframes import KeyframeConfig, KeyframePolicy
 from .landmarks import Landmarks
 
-__all__ = ["SmootherConfig", "KeyframeConfig", "FrameEstimate", "VioSmoother", "check_frame"]
+__all__ = ["SmootherConfig", "KeyframeConfig", "FrameEstimate", "VioSmoother", "check_frame", "MONO_MAX_LAG_FACTOR"]
 
 _log = logging.getLogger(__name__)
+
+#: ``SmootherConfig.max_lag_factor`` left None, one camera: keyframes with live landmarks stay up to 3x the lag.
+#: Monocular depth is only known through parallax, and a long track's first observations frozen in the marginal
+#: factor cost embedded V1_01 ~40 % of its online accuracy; stereo lost nothing to the plain lag and would pay
+#: ~2x per update for the longer window (docs/long_runs.md).
+MONO_MAX_LAG_FACTOR = 3.0
 
 
 @dataclass(frozen=True)
@@ -114,8 +131,12 @@ class SmootherConfig:
     lm_horizon_kf x keyframes.max_dt are dropped.  outlier_px: gate on graph landmarks' observations.
     lag: the fixed-lag window, s: keyframes older than ``lag`` behind the newest one are marginalised
     (>= lm_min_obs x keyframes.max_dt).  lag_keyframes: the window as a number of keyframes instead (lag
-    must then be None).  Both None: full iSAM2, which keeps every keyframe and landmark (cost and memory
-    grow with the run; see docs/long_runs.md).  anchor_sigma (m for position, rad for yaw) and
+    must then be None).  max_lag_factor (>= 1; fixed lag only): a keyframe older than the lag stays while it
+    holds a factor of a landmark still being observed (newest factor within the lag), up to max_lag_factor x
+    the lag (in the window's unit: s, or keyframe indices); 1: every keyframe leaves at the lag; None:
+    :data:`MONO_MAX_LAG_FACTOR` for a one-camera rig, 1 for more (measured: docs/long_runs.md).  lag and
+    lag_keyframes both None: full iSAM2, which keeps every keyframe and landmark (cost and memory grow with
+    the run; see docs/long_runs.md).  anchor_sigma (m for position, rad for yaw) and
     anchor_tilt_sigma (rad): the fixed-lag gauge anchor on the oldest window keyframe.  reset_sigmas:
     the priors of the reset path on the last good state -- rotation (rad), position (m), velocity
     (m/s), accelerometer bias (m/s^2), gyroscope bias (rad/s).
@@ -143,6 +164,7 @@ class SmootherConfig:
     default_focal: float = 460.0
     lag: float | None = 5.0
     lag_keyframes: int | None = None
+    max_lag_factor: float | None = None
     anchor_sigma: float = 0.1
     anchor_tilt_sigma: float = 10.0
     reset_sigmas: tuple[float, float, float, float, float] = (0.01, 0.05, 0.1, 0.1, 0.01)
@@ -188,6 +210,16 @@ class SmootherConfig:
         if self.lag is not None and self.lag_keyframes is not None:
             raise InputError("smoother.lag_keyframes", "None when smoother.lag is set (the window is measured in "
                              "seconds or in keyframes, not both)", repr(self.lag_keyframes))
+        f = finite_scalar("smoother.max_lag_factor", self.max_lag_factor, positive=True, allow_none=True)
+        if f is not None and f < 1:
+            raise InputError("smoother.max_lag_factor", "None or a factor >= 1 (1: keyframes leave at the lag)",
+                             repr(self.max_lag_factor))
+
+    def window_factor(self, n_cameras: int) -> float:
+        """The max_lag_factor in force for a rig of ``n_cameras`` (None resolved: docs of the field)."""
+        if self.max_lag_factor is not None:
+            return float(self.max_lag_factor)
+        return MONO_MAX_LAG_FACTOR if n_cameras == 1 else 1.0
 
 
 def check_frame(rig: Rig, t, cam, point_id, xy, t_obs=None, prefix: str = ""):
@@ -342,10 +374,13 @@ class VioSmoother:
         # keyframe
         self._lag = None if not config.fixed_lag else (
             float(config.lag) if config.lag is not None else float(config.lag_keyframes - 1))
+        # the longest a keyframe holding a live landmark may stay, same unit
+        self._max_lag = None if self._lag is None else self._lag * config.window_factor(len(rig))
         self._log = _KeyframeLog()
         self._anchor = None  # (keyframe, factor index) of the gauge anchor
         self.stats = {"frames": 0, "keyframes": 0, "landmarks_added": 0, "observations_rejected": 0,
-                      "resets": 0, "updates": 0, "keyframes_marginalized": 0, "landmarks_marginalized": 0}
+                      "resets": 0, "updates": 0, "keyframes_marginalized": 0, "landmarks_marginalized": 0,
+                      "window_keyframes": 0}  # summed over the keyframe updates: / keyframes = the mean window
         self._isam = None
 
     # ------------------------------------------------------------------ the smoother
@@ -384,17 +419,44 @@ class VioSmoother:
             self._log.put(k, self._kf_t[k], self._isam.calculateEstimatePose3(X(k)),
                           self._isam.calculateEstimateVector(V(k)), self._isam.calculateEstimateConstantBias(B(k)))
 
-    def _leaving(self, k_new: int) -> list:
-        """Keyframes (oldest first) that the update stamped with keyframe ``k_new`` marginalises."""
+    def _leaving(self, k_new: int) -> tuple[list, list]:
+        """(keyframes that the update stamped with keyframe ``k_new`` marginalises, keyframes older than the lag
+        that it keeps), both oldest first.  A keyframe older than the lag is kept while it holds a factor of a
+        landmark whose newest factor is within the lag, up to ``max_lag_factor`` x the lag; the window stays
+        contiguous (the first kept keyframe keeps all newer ones)."""
         if self._lag is None:
-            return []
-        horizon = self._stamp(k_new) - self._lag
-        out = []
+            return [], []
+        now = self._stamp(k_new)
+        horizon, hard = now - self._lag, now - self._max_lag
+        gone, kept = [], []
         for k in self._kf_t:  # insertion order = time order
-            if k == k_new or self._stamp(k) >= horizon:
+            s = self._stamp(k)
+            if k == k_new or s >= horizon:
                 break
-            out.append(k)
-        return out
+            if kept or (s >= hard and self._holds_live_landmark(k, horizon)):
+                kept.append(k)
+            else:
+                gone.append(k)
+        return gone, kept
+
+    def _holds_live_landmark(self, k: int, horizon: float) -> bool:
+        """Whether keyframe k has a factor of a graph landmark whose newest factor is stamped >= horizon."""
+        for p in self._landmarks.on_keyframe(k):
+            kk = self._landmarks.last_keyframe(p)
+            if kk is not None and kk in self._kf_t and self._stamp(kk) >= horizon:
+                return True
+        return False
+
+    def _keep(self, stamps: dict, kept: list, k_new: int) -> None:
+        """Re-stamp the states of the ``kept`` keyframes, and the landmarks whose newest factor is on one of them,
+        at the lag's horizon so that gtsam keeps them."""
+        if not kept:
+            return
+        s = self._stamp(k_new) - self._lag + 1e-6
+        for k in kept:
+            stamps[X(k)] = stamps[V(k)] = stamps[B(k)] = s
+            for p in self._landmarks.newest_on(k):
+                stamps[L(p)] = s
 
     # ------------------------------------------------------------------ starting
 
@@ -471,16 +533,18 @@ class VioSmoother:
             # features for the keyframe rules
             newest = len(kf_times) - 1
             landmarks: dict[int, int] = {}
+            on_keyframes: dict[int, set] = {}
             features: dict = {}
             obs = window.obs
             for n in np.flatnonzero(wg.obs_mask):
                 pid = int(obs.point_id[n])
                 k = int(wg.obs_keyframe[n])
                 landmarks[pid] = max(landmarks.get(pid, -1), k)
+                on_keyframes.setdefault(pid, set()).add(k)
                 if k == newest and int(obs.cam[n]) == 0:
                     features[pid] = obs.xy[n].copy()
             try:
-                sm._start(graph, values, kf_times, landmarks, features)
+                sm._start(graph, values, kf_times, landmarks, features, on_keyframes)
             except GTSAM_ERRORS:
                 # iSAM2 refused the window graph (a weak landmark LM's damping had carried): start from the
                 # newest keyframe's priors instead -- the documented reset, counted as one
@@ -491,10 +555,11 @@ class VioSmoother:
         sm.add_imu(window.imu.t, window.imu.gyro, window.imu.acc)
         return sm
 
-    def _start(self, graph, values, kf_times, landmarks: dict | None = None, features: dict | None = None):
+    def _start(self, graph, values, kf_times, landmarks: dict | None = None, features: dict | None = None,
+               on_keyframes: dict | None = None):
         """A new iSAM2 from ``graph`` and ``values`` over keyframes 0.. with times ``kf_times``; landmarks: point
         id -> keyframe of its newest factor for the landmarks of ``graph``; features: the newest keyframe's
-        camera-0 observations (point id -> xy)."""
+        camera-0 observations (point id -> xy); on_keyframes: point id -> the keyframes of its factors."""
         landmarks = landmarks or {}
         self._isam = self._new_isam()
         self._anchor = None
@@ -503,19 +568,21 @@ class VioSmoother:
         self._t_kf = float(kf_times[-1])
         self._k = len(kf_times) - 1
         self._landmarks = Landmarks(self.config, self._focal, self.config.fixed_lag)
+        on = on_keyframes or {}
         for pid, k in landmarks.items():
-            self._landmarks.add_graph_landmark(pid, k)
+            self._landmarks.add_graph_landmark(pid, k, on.get(pid, ()))
         stamps = {}
+        gone, kept = self._leaving(self._k)
         if self._lag is not None:
             for k in self._kf_t:
                 stamps[X(k)] = stamps[V(k)] = stamps[B(k)] = self._stamp(k)
             for pid, k in landmarks.items():
                 stamps[L(pid)] = self._stamp(k)
+            self._keep(stamps, kept, self._k)
             for key in values.keys():
                 stamps.setdefault(key, self._stamp(self._k))
         self._update(graph, values, stamps)
         self._last_t = float(kf_times[-1])
-        gone = self._leaving(self._k)
         for k in gone:  # a window longer than the lag: its oldest keyframes are already marginalised
             self._log.put(k, self._kf_t[k], values.atPose3(X(k)), values.atVector(V(k)),
                           values.atConstantBias(B(k)))
@@ -722,7 +789,9 @@ class VioSmoother:
         stamps = {X(k): stamp, V(k): stamp, B(k): stamp}
         # fixed lag: keyframes this update marginalises -- keep their last estimates, forget their times so that
         # held-back observations from them are dropped
-        gone = self._leaving(k)
+        gone, kept = self._leaving(k)
+        self._keep(stamps, kept, k)
+        self.stats["window_keyframes"] += len(self._kf_t) - len(gone)
         self._log_keyframes(gone)
         for kk in gone:
             del self._kf_t[kk]
