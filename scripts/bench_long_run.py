@@ -180,23 +180,26 @@ def main(argv=None) -> int:
     ap.add_argument("--smoother", choices=("fixed_lag", "isam2"), default="fixed_lag")
     ap.add_argument("--lag", type=float, default=None, help="fixed-lag window, s (default: SmootherConfig's)")
     ap.add_argument("--lag-keyframes", type=int, default=None, help="fixed-lag window in keyframes instead")
+    ap.add_argument("--max-lag-factor", type=float, default=None,
+                    help="SmootherConfig.max_lag_factor (1: keyframes leave at the lag; default: SmootherConfig's)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--chunk", type=float, default=10.0, help="seconds of data generated at a time")
     ap.add_argument("--json", action="store_true", help="print the JSON summary as the last line")
     args = ap.parse_args(argv)
     if args.minutes <= 0 or args.chunk <= 0:
         ap.error("--minutes and --chunk must be positive")
+    window = {} if args.max_lag_factor is None else {"max_lag_factor": args.max_lag_factor}
     if args.smoother == "isam2":
-        if args.lag is not None or args.lag_keyframes is not None:
-            ap.error("--lag / --lag-keyframes only apply to --smoother fixed_lag")
+        if args.lag is not None or args.lag_keyframes is not None or window:
+            ap.error("--lag / --lag-keyframes / --max-lag-factor only apply to --smoother fixed_lag")
         config = SmootherConfig(pixel_sigma=SIGMA_PX, lag=None)
     elif args.lag_keyframes is not None:
         if args.lag is not None:
             ap.error("give --lag or --lag-keyframes, not both")
-        config = SmootherConfig(pixel_sigma=SIGMA_PX, lag=None, lag_keyframes=args.lag_keyframes)
+        config = SmootherConfig(pixel_sigma=SIGMA_PX, lag=None, lag_keyframes=args.lag_keyframes, **window)
     else:
-        config = SmootherConfig(pixel_sigma=SIGMA_PX) if args.lag is None else \
-            SmootherConfig(pixel_sigma=SIGMA_PX, lag=args.lag)
+        config = SmootherConfig(pixel_sigma=SIGMA_PX, **window) if args.lag is None else \
+            SmootherConfig(pixel_sigma=SIGMA_PX, lag=args.lag, **window)
 
     warm_up()  # load the compiled kernels now: ~100 MB of RSS that is not the smoother's
     duration = 60.0 * args.minutes
