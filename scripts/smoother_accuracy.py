@@ -55,14 +55,14 @@ def parse_variant(text: str):
 
 def run_one(rec, overrides):
     cfg = load_vio_config(None, list(overrides)).resolved(rec.imu_noise)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     run = run_vio(rec.imu, rec.rig, rec.frames, cfg, prior_offset=rec.time_offset)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = np.array([e.t for e in run.estimates])
     online = np.array([e.p_w for e in run.estimates])
     final = run.smoothed.p_w if run.smoothed is not None else online
     upd = np.array([e.update_time for e in run.estimates if e.keyframe]) * 1e3
-    return {"t": t, "online": online, "final": final, "update_ms": upd, "wall": wall,
+    return {"t": t, "online": online, "final": final, "update_ms": upd, "wall": wall, "cpu": cpu,
             "resets": run.stats.get("resets", 0), "keyframes": run.stats.get("keyframes", 0),
             "window": run.stats.get("window_keyframes", 0) / max(run.stats.get("keyframes", 0), 1)}
 
@@ -98,7 +98,8 @@ def main():
     for name, ov in [FULL] + variants:
         r = run_one(rec, tuple(args.set) + tuple(ov))
         runs[name] = r
-        print(f"# {name}: {r['wall']:.1f} s, {r['keyframes']} keyframes, mean window {r['window']:.1f} keyframes, "
+        print(f"# {name}: {r['wall']:.1f} s ({r['cpu']:.1f} s CPU), {r['keyframes']} keyframes, "
+              f"mean window {r['window']:.1f} keyframes, "
               f"resets {r['resets']}", flush=True)
     ref = runs[FULL[0]]
     for name, ov in [FULL] + variants:
@@ -108,7 +109,7 @@ def main():
                "proxy_online": ate_on(r["t"], r["online"], ref["t"], ref["final"]),
                "update_ms_median": float(np.median(r["update_ms"])) if r["update_ms"].size else float("nan"),
                "update_ms_p95": float(np.percentile(r["update_ms"], 95)) if r["update_ms"].size else float("nan"),
-               "resets": r["resets"], "wall_s": r["wall"]}
+               "resets": r["resets"], "wall_s": r["wall"], "cpu_s": r["cpu"]}
         if truth is not None:
             t_abs = r["t"] + rec.t0_abs
             ok = (t_abs >= truth[0][0]) & (t_abs <= truth[0][-1])
