@@ -266,6 +266,7 @@ def main(argv=None) -> int:
         "real_time_factor": round(duration / t_vio, 2),
         "smoother": args.smoother,
         "lag_s": config.lag, "lag_keyframes": config.lag_keyframes,
+        "max_lag_factor": config.window_factor(len(stream.rig)),
         "minutes": args.minutes, "seed": args.seed,
         "distance_m": round(e["distance"], 1), "drift_m": round(e["drift"], 3),
         "velocity_rms": round(e["velocity_rms"], 4), "ate_online_m": round(e["ate"], 3),
