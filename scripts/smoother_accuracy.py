@@ -14,7 +14,8 @@ and the mean window size (keyframes) come from the same runs.
     python scripts/smoother_accuracy.py --variant "lag 10 s=smoother.lag=10"
     python scripts/smoother_accuracy.py --truth V1_01_easy/mav0/state_groundtruth_estimate0/data.csv
 
-Writes <out>/smoother_accuracy.csv and the resolved variants (JSON) next to it; prints the table.
+Writes <out>/smoother_accuracy.csv and the resolved variants (JSON) next to it; prints the table.  An
+existing CSV is printed instead unless ``--overwrite``.
 """
 
 from __future__ import annotations
@@ -86,7 +87,12 @@ def main():
                     help="'name=key=value,key=value' (repeatable); default: the default configuration")
     ap.add_argument("--set", action="append", default=[], help="override applied to every run, full iSAM2 too")
     ap.add_argument("--out", default="results/smoother_accuracy")
+    ap.add_argument("--overwrite", action="store_true", help="run again when <out>/smoother_accuracy.csv exists")
     args = ap.parse_args()
+    if (Path(args.out) / "smoother_accuracy.csv").exists() and not args.overwrite:
+        print(f"{Path(args.out) / 'smoother_accuracy.csv'} exists (--overwrite to run again):")
+        print((Path(args.out) / "smoother_accuracy.csv").read_text(), end="")
+        return
     variants = [parse_variant(v) for v in args.variant] if args.variant else DEFAULT_VARIANTS
     cams = None if args.cameras is None else tuple(int(c) for c in args.cameras.split(","))
     rec = load_recording(args.data, tracks=args.tracks, cameras=cams, seed=args.seed)
