@@ -105,7 +105,8 @@ class TimeOffsetConfig:
     differs from it by more than both ``min_shift`` and ``significance`` times its std; a smaller
     difference is within the estimate's own error and the prior stays (the outputs say so).
     recheck_after: ``visfm vio`` estimates the offset once more, on a longer window, when this many
-    seconds of frames have passed since initialisation (None: never), and applies it to the frames
+    seconds of frames have passed since initialisation (None: never; a single camera only with
+    ``single_camera``), and applies it to the frames
     that follow when it differs significantly (same rule as above) from the offset in force;
     recheck_frames: that window's frames, every ``recheck_stride``-th frame of the recent ones
     (21 every 4th: 4 s at 20 Hz, twice the first window).  The gyroscope bias starts from the

@@ -16,9 +16,10 @@
      refused at every size moves on to the newest frames.
 2. Once initialised, frames -- shifted by the estimated camera-IMU time offset -- go to
    :class:`VioSmoother`.
-3. ``init.time_offset.recheck_after`` s after initialisation, the offset is estimated once more on
-   a longer window of the recent frames (the smoother's gyroscope bias as the start) and, when it
-   differs significantly from the offset in force, applied to the frames that follow
+3. ``init.time_offset.recheck_after`` s after initialisation, on a rig with a baseline (or with
+   ``init.time_offset.single_camera``), the offset is estimated once more on a longer window of
+   the recent frames (the smoother's gyroscope bias as the start) and, when it differs
+   significantly from the offset in force, applied to the frames that follow
    (:class:`TimeOffsetRecheck`, ``VioRun.time_offset_recheck``).
 
 ``run_vio`` drives it over recorded data and returns per-frame estimates and a
@@ -39,6 +40,7 @@ from ..graph.build import gravity_aligned_rotation, scaled_imu_noise
 from ..states import StateTrajectory
 from ..types import Frame, ImuData, Rig
 from .config import InitConfig, VioConfig
+from ..closed_form.gates import BASELINE_MIN_M
 from ..closed_form.time_offset import estimate_time_offset
 from .init_policy import InitDecision, initialise_from
 from .initialise import frames_window
@@ -403,6 +405,7 @@ class VioPipeline:
             self._frames = self._frames[-200:]
             tc = self.config.init.time_offset
             if (self.time_offset_recheck is None and tc.recheck_after is not None and self.init.t is not None
+                    and (tc.single_camera or self.rig.baseline > BASELINE_MIN_M)
                     and frame.t - self.init.t >= tc.recheck_after):
                 self._recheck_offset()
             f = _limit_tracks(frame, self.config.smoother_tracks)
