@@ -34,7 +34,8 @@ v0, g0, b_a and the points exactly.
    grid minimum and its neighbours at that bias (the whole grid again if the
    minimum moved).  A wrong ``init`` matters: with a 0.1 rad/s bias left in, a
    single camera's scan can be monotonic over the range.
-5. 1-D bounded Brent refinement (scipy) in the bracket, b_g held.
+5. The vertex of the parabola through the grid minimum and its two neighbours (b_g held): the
+   start of step 6.
 6. Joint Levenberg-Marquardt on (td, b_g): 4 unknowns, forward-difference
    Jacobian (``time_step`` s, ``step`` rad/s: 4 solves per iteration), td kept
    inside ``search``; stop when the step is below ``tol_time`` s and ``tol``
@@ -368,13 +369,16 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
             scan = scan_at(b_1)
             i = int(np.argmin(scan))
 
-    # 5. 1-D refinement in the bracket around the grid minimum
-    from scipy.optimize import minimize_scalar
-
-    a, b = float(grid[max(i - 1, 0)]), float(grid[min(i + 1, grid.shape[0] - 1)])
-    br = minimize_scalar(lambda td: solve(float(td), b_1)[2], bounds=(a, b), method="bounded",
-                         options={"xatol": 1e-4})
-    td = float(br.x) if br.fun <= scan[i] else float(grid[i])
+    # 5. the vertex of the parabola through the grid minimum and its neighbours (the cost is close to
+    # quadratic across two grid steps); the joint LM below starts there
+    td = float(grid[i])
+    if 0 < i < grid.shape[0] - 1 and np.all(np.isfinite(scan[i - 1:i + 2])):
+        t_a, t_b, t_c = (float(v) for v in grid[i - 1:i + 2])
+        c_a, c_b, c_c = (float(v) for v in scan[i - 1:i + 2])
+        num = (t_b - t_a) ** 2 * (c_b - c_c) - (t_b - t_c) ** 2 * (c_b - c_a)
+        den = (t_b - t_a) * (c_b - c_c) - (t_b - t_c) * (c_b - c_a)
+        if den != 0.0:
+            td = float(np.clip(t_b - 0.5 * num / den, t_a, t_c))
 
     # 6. joint LM on x = (td, b_g)
     x = np.concatenate([[td], b_1])
