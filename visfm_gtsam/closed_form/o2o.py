@@ -22,8 +22,6 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
@@ -52,6 +50,8 @@ def _pairs(prep: Prepared, t: np.ndarray, cam: np.ndarray):
 
 def o2o_system(prep: Prepared, nz: int, t: np.ndarray, cam: np.ndarray):
     """Dense D, sparse E, right-hand side y of the pairwise system."""
+    import scipy.sparse as sp  # here, not at import: the package imports without scipy.sparse's cost
+
     ref, oth = _pairs(prep, t, cam)
     P = ref.shape[0]
     dtr, dto = prep.dt[ref], prep.dt[oth]
@@ -88,6 +88,9 @@ def solve_o2o(window: Window, *, acc_bias: bool = False, gravity: float | None =
 def _solve_plain(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
                  kinematics=None, gates: QualityGates | None = None, backend: str | None = None) -> ClosedFormResult:
     """solve_o2o without the outlier stage."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     t_start = time.perf_counter()
     gamma, bg = check_common_args(window, acc_bias, gravity, gyro_bias, kinematics)
     kin = make_kinematics(window, kinematics, bg, resolve(backend) if kinematics is None else "numpy")
