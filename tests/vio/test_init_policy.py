@@ -202,8 +202,15 @@ def test_recheck_keeps_an_offset_it_confirms(offset_stream):
     assert pipe._shift == 0.0
 
 
-def test_recheck_off():
-    assert TimeOffsetConfig(recheck_after=None).recheck_after is None
+def test_recheck_is_off_by_default(offset_stream):
+    """Without ``recheck_after`` the run never estimates the offset again (docs/configuration.md: the
+    estimate's std is overconfident on a noisy IMU), and a bad value is an InputError."""
+    assert TimeOffsetConfig().recheck_after is None
+    s, _, cam_clock = offset_stream
+    pipe = VioPipeline(s.rig, s.imu, VioConfig(init=InitConfig(**FAST, time_offset=TimeOffsetConfig(estimate=False))))
+    for f in cam_clock:
+        pipe.add_frame(f)
+    assert pipe.smoother is not None and pipe.time_offset_recheck is None and pipe._shift == 0.0
     with pytest.raises(InputError) as exc:
         TimeOffsetConfig(recheck_frames=2)
     assert exc.value.field == "init.time_offset.recheck_frames"

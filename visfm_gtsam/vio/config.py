@@ -105,8 +105,9 @@ class TimeOffsetConfig:
     differs from it by more than both ``min_shift`` and ``significance`` times its std; a smaller
     difference is within the estimate's own error and the prior stays (the outputs say so).
     recheck_after: ``visfm vio`` estimates the offset once more, on a longer window, when this many
-    seconds of frames have passed since initialisation (None: never; a single camera only with
-    ``single_camera``), and applies it to the frames
+    seconds of frames have passed since initialisation (None, the default: never -- the estimate's
+    std treats the IMU as exact and is overconfident on a noisy one, docs/configuration.md; a
+    single camera only with ``single_camera``), and applies it to the frames
     that follow when it differs significantly (same rule as above) from the offset in force;
     recheck_frames: that window's frames, every ``recheck_stride``-th frame of the recent ones
     (21 every 4th: 4 s at 20 Hz, twice the first window).  The gyroscope bias starts from the
@@ -119,7 +120,7 @@ class TimeOffsetConfig:
     prior: float | None = None
     min_shift: float = 0.001
     significance: float = 3.0
-    recheck_after: float | None = 10.0
+    recheck_after: float | None = None
     recheck_frames: int = 21
     recheck_stride: int = 4
 
