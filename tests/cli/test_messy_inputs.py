@@ -119,6 +119,20 @@ def test_microsecond_camera_stamps_are_one_line(base, tmp_path, capfd):
     assert not (tmp_path / "traj.txt").exists()
 
 
+def _refused_then_accepted(folder, tmp_path, capfd, needles, option) -> str:
+    """`visfm track` on ``folder`` stops with one line holding every needle; with ``option`` it runs.
+    Returns the second run's stdout."""
+    rc = main(["track", str(folder), "--out", str(tmp_path / "t.csv"), "--quiet"])
+    out, err = capfd.readouterr()
+    assert rc == 2
+    line = _error_line(err)
+    assert all(n in line for n in needles), line
+    rc = main(["track", str(folder), "--out", str(tmp_path / "t.csv"), "--quiet", *option])
+    out, err = capfd.readouterr()
+    assert rc == 0, err
+    return out
+
+
 def test_imu_gap_option(base, tmp_path, capfd):
     folder = _copy(base, tmp_path)
     csv = folder / "mav0" / "imu0" / "data.csv"
@@ -126,14 +140,7 @@ def test_imu_gap_option(base, tmp_path, capfd):
     t = np.array([int(r.split(",")[0]) for r in lines[1:]])
     keep = ~((t > t[0] + 1_000_000_000) & (t < t[0] + 1_500_000_000))
     csv.write_text("\n".join([lines[0], *[r for r, k in zip(lines[1:], keep) if k]]) + "\n")
-    rc = main(["track", str(folder), "--out", str(tmp_path / "t.csv"), "--quiet"])
-    out, err = capfd.readouterr()
-    assert rc == 2
-    line = _error_line(err)
-    assert "imu0/data.csv" in line and "--max-imu-gap" in line, line
-    rc = main(["track", str(folder), "--out", str(tmp_path / "t.csv"), "--quiet", "--max-imu-gap", "0.6"])
-    out, err = capfd.readouterr()
-    assert rc == 0, err
+    _refused_then_accepted(folder, tmp_path, capfd, ("imu0/data.csv", "--max-imu-gap"), ("--max-imu-gap", "0.6"))
 
 
 def test_empty_cam1_and_cameras_option(base, tmp_path, capfd):
@@ -141,14 +148,7 @@ def test_empty_cam1_and_cameras_option(base, tmp_path, capfd):
     cam1 = folder / "mav0" / "cam1"
     shutil.rmtree(cam1)
     cam1.mkdir()
-    rc = main(["track", str(folder), "--out", str(tmp_path / "t.csv"), "--quiet"])
-    out, err = capfd.readouterr()
-    assert rc == 2
-    line = _error_line(err)
-    assert "cam1/sensor.yaml" in line and "--cameras 0" in line, line
-    rc = main(["track", str(folder), "--out", str(tmp_path / "t.csv"), "--quiet", "--cameras", "0"])
-    out, err = capfd.readouterr()
-    assert rc == 0, err
+    out = _refused_then_accepted(folder, tmp_path, capfd, ("cam1/sensor.yaml", "--cameras 0"), ("--cameras", "0"))
     assert "1 camera(s)" in out
 
 

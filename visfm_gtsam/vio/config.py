@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 
 from .._checks import check_bool, check_int, describe, finite_scalar
 from ..closed_form import QualityGates
+from ..closed_form.gates import BASELINE_MIN_M
 from ..config import apply_overrides, from_mapping, load_yaml
 from ..errors import ConfigError, InputError
 from ..frontend.config import FrontendConfig
@@ -139,6 +140,16 @@ class TimeOffsetConfig:
         finite_scalar("init.time_offset.recheck_after", self.recheck_after, nonneg=True, allow_none=True)
         check_int("init.time_offset.recheck_frames", self.recheck_frames, minimum=3, expected="an integer >= 3")
         check_int("init.time_offset.recheck_stride", self.recheck_stride, minimum=1, expected="an integer >= 1")
+
+    def applies_to(self, baseline: float) -> bool:
+        """Whether the offset is estimated on a rig whose largest camera baseline is ``baseline`` m: on
+        a rig with a baseline, on a single camera only with ``single_camera``."""
+        return self.single_camera or baseline > BASELINE_MIN_M
+
+    def significant(self, change: float, std: float) -> bool:
+        """Whether an estimate ``change`` s away from the offset in force, with standard deviation ``std``
+        s, replaces it: ``|change| > max(min_shift, significance x std)``."""
+        return abs(change) > max(self.min_shift, self.significance * std)
 
 
 @dataclass(frozen=True)

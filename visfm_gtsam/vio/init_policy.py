@@ -32,7 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import check_bool, check_int, describe, finite_scalar, float_array
-from ..closed_form.gates import BASELINE_MIN_M
 from ..closed_form.time_offset import TimeOffsetEstimate, estimate_time_offset
 from ..errors import InputError
 from ..types import Frame, ImuData, Rig, Window
@@ -187,8 +186,7 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
     shift = 0.0
     source = "calibration"
     skipped = ""
-    single = rig.baseline <= BASELINE_MIN_M
-    if tc.estimate and (tc.single_camera or not single):
+    if tc.estimate and tc.applies_to(rig.baseline):
         key = ("time_offset", i0, sizes[0])
         est = memo.get(key)
         if est is None:
@@ -200,7 +198,7 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
                 memo[key] = est
         if est is not None and est.observable:
             delta = float(est.time_offset - prior)
-            if abs(delta) > max(tc.min_shift, tc.significance * est.std):
+            if tc.significant(delta, est.std):
                 shift = delta
                 source = "estimated"
     elif not tc.estimate:

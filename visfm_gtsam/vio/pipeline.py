@@ -40,7 +40,6 @@ from ..graph.build import gravity_aligned_rotation, scaled_imu_noise
 from ..states import StateTrajectory
 from ..types import Frame, ImuData, Rig
 from .config import InitConfig, VioConfig
-from ..closed_form.gates import BASELINE_MIN_M
 from ..closed_form.time_offset import estimate_time_offset
 from .init_policy import InitDecision, initialise_from
 from .initialise import frames_window
@@ -129,6 +128,8 @@ class TimeOffsetRecheck:
         got = f"{self.time_offset * 1e3:+.2f} ms +- {self.std * 1e3:.2f} ms"
         if self.applied:
             return head + f"{got}, applied from then on (was {self.before * 1e3:+.2f} ms)"
+        if self.reason:
+            return head + f"{got}, not applied ({self.reason}); kept {self.before * 1e3:+.2f} ms"
         return head + f"{got}, within its error of {self.before * 1e3:+.2f} ms (kept)"
 
 
@@ -365,7 +366,7 @@ class VioPipeline:
             self.observer.on_time_offset(self.time_offset_recheck)
             return
         new = float(est.time_offset)
-        significant = abs(new - before) > max(tc.min_shift, tc.significance * est.std)
+        significant = tc.significant(new - before, est.std)
         # a later frame must stay after the smoother's newest one: a shift may not jump back past it
         in_order = new - before > -0.5 * float(np.median(np.diff([f.t for f in frames])))
         applied = bool(significant and in_order)
@@ -405,7 +406,7 @@ class VioPipeline:
             self._frames = self._frames[-200:]
             tc = self.config.init.time_offset
             if (self.time_offset_recheck is None and tc.recheck_after is not None and self.init.t is not None
-                    and (tc.single_camera or self.rig.baseline > BASELINE_MIN_M)
+                    and tc.applies_to(self.rig.baseline)
                     and frame.t - self.init.t >= tc.recheck_after):
                 self._recheck_offset()
             f = _limit_tracks(frame, self.config.smoother_tracks)
