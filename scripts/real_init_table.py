@@ -19,7 +19,10 @@ angle between the estimated and the reference gravity direction, deg.
 ``--configured-noise``: LM with the graph's configured noise (1 px, the IMU's
 datasheet values) instead of the noise levels estimated per window.
 
-    python scripts/real_init_table.py [--no-grow] [--configured-noise] [--skip-v101] [--skip-v102]
+``--no-rest-noise``: the stated IMU noise as it is, not raised to the noise the recording shows at rest
+(both recordings begin with the MAV on the ground, rotors running).
+
+    python scripts/real_init_table.py [--no-grow] [--configured-noise] [--no-rest-noise] [--skip-v101] [--skip-v102]
 """
 
 from __future__ import annotations
@@ -38,6 +41,7 @@ from visfm_gtsam.lie import angle_between
 from visfm_gtsam.recording import Recording, load_recording
 from visfm_gtsam.types import Frame, Rig
 from visfm_gtsam.vio.interpolate import smooth_frames
+from visfm_gtsam.vio.config import VioConfig, load_vio_config
 from visfm_gtsam.vio.pipeline import run_vio
 
 V102 = Path(__file__).resolve().parents[1] / "tests" / "data" / "euroc_v102_imu_gt_40s"
@@ -61,19 +65,22 @@ def _table(rec, times, ref, kw) -> list:
               f"{'-' if px is None else f'{px:.2f}'} | {'-' if sc is None else f'{sc:.1f}'} | "
               f"{'-' if ts is None else f'{ts:.2f}'} | {'-' if vs is None else f'{vs:.3f}'} | {dv:.3f} | {dg:.2f} | "
               f"{ms:.0f} |")
-        rows.append((r["status"] == "ok", dv, dg))
+        rows.append((r["status"] == "ok", dv, dg, ts, vs))
     ok = [r for r in rows if r[0]]
     dv = np.array([r[1] for r in ok])
     dg = np.array([r[2] for r in ok])
+    g_ratio = np.median([r[2] / r[3] for r in ok if r[3]])
+    v_ratio = np.median([r[1] / r[4] for r in ok if r[4]])
     print(f"\naccepted {len(ok)}/{len(rows)} ({100 * len(ok) / len(rows):.0f} %); "
           f"median velocity error {np.median(dv):.3f} m/s (p90 {np.percentile(dv, 90):.3f}); "
-          f"median gravity error {np.median(dg):.2f} deg (p90 {np.percentile(dg, 90):.2f})\n")
+          f"median gravity error {np.median(dg):.2f} deg (p90 {np.percentile(dg, 90):.2f}); "
+          f"median |g err| / tilt std {g_ratio:.2f}, |v err| / v std {v_ratio:.2f}\n")
     return rows
 
 
 def v101(kw) -> None:
     rec = load_recording()
-    run = run_vio(rec.imu, rec.rig, rec.frames)
+    run = run_vio(rec.imu, rec.rig, rec.frames, VioConfig().resolved(rec.imu_noise, imu=rec.imu))  # as visfm vio
     kf = run.keyframes
     print(f"V1_01 reference: visfm vio (init {run.init.policy} at {run.init.t:.2f} s, {len(kf)} keyframes)\n")
 
@@ -107,12 +114,16 @@ def main(argv=None) -> int:
     ap.add_argument("--no-grow", action="store_true", help="only the first (2.1 s) window, as visfm init --no-grow")
     ap.add_argument("--configured-noise", action="store_true",
                     help="the graph's configured noise throughout (no per-window estimate)")
+    ap.add_argument("--no-rest-noise", action="store_true",
+                    help="the stated IMU noise not raised to the recording's noise at rest (imu.noise_from_rest=false)")
     ap.add_argument("--skip-v101", action="store_true")
     ap.add_argument("--skip-v102", action="store_true")
     args = ap.parse_args(argv)
     kw = {"grow": ()} if args.no_grow else {}
     if args.configured_noise:
         kw["refine_config"] = replace(INIT_REFINE, noise_passes=0)
+    if args.no_rest_noise:
+        kw["config"] = load_vio_config(None, ["imu.noise_from_rest=false"])
     if not args.skip_v101:
         v101(kw)
     if not args.skip_v102:

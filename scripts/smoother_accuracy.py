@@ -55,7 +55,7 @@ def parse_variant(text: str):
 
 
 def run_one(rec, overrides):
-    cfg = load_vio_config(None, list(overrides)).resolved(rec.imu_noise)
+    cfg = load_vio_config(None, list(overrides)).resolved(rec.imu_noise, imu=rec.imu)
     t0, c0 = time.perf_counter(), time.process_time()
     run = run_vio(rec.imu, rec.rig, rec.frames, cfg, prior_offset=rec.time_offset)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0

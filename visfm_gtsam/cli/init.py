@@ -150,7 +150,7 @@ def run_init(data, t0: float, *, frames: int | None = None, stride: int | None =
             if not isinstance(refine_config, RefineConfig):
                 raise InputError("refine_config", "None or a RefineConfig", describe(refine_config))
             over["refine"] = refine_config
-        rcfg = dataclasses.replace(cfg, init=dataclasses.replace(ic, **over)).resolved(rec.imu_noise)
+        rcfg = dataclasses.replace(cfg, init=dataclasses.replace(ic, **over)).resolved(rec.imu_noise, imu=rec.imu)
         ric = rcfg.init
         imu = rec.imu
         ba = None
@@ -217,6 +217,8 @@ def init_json(run: InitRun) -> dict:
         "imu_noise_scale": fin(out.refine.imu_noise_scale) if out.refine is not None else None,
         "weak": dec.weak,
         "imu_noise_source": noise.source, "imu_noise": noise.describe(),
+        "imu_noise_rest_scale": float(noise.rest_scale),
+        "imu_noise_rest_span": list(noise.rest_span) if noise.rest_span is not None else None,
         "warnings": warnings,
         "skipped_frames": len(rec.skipped),
         "tracks": rec.tracks,

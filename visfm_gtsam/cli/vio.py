@@ -40,7 +40,7 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True,
                          frontend=cfg.frontend, strict=strict, max_imu_gap=max_imu_gap,
                          cameras=cameras) if recording is None else recording
-    cfg = cfg.resolved(rec.imu_noise)
+    cfg = cfg.resolved(rec.imu_noise, imu=rec.imu)
     bar = None
     if progress:
         from tqdm import tqdm

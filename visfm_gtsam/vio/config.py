@@ -19,7 +19,10 @@ Kalibr's ``imu.yaml``) fills every ``imu`` value the configuration leaves at Non
 calibration EuRoC's ADIS16448 values do (:data:`visfm_gtsam.imu_noise.EUROC_IMU_NOISE`).  The
 resolved noise is written into every stage that weighs IMU data -- the LM window graph
 (``init.refine.graph.imu``) and the smoother (``smoother.imu``) -- so no stage keeps a copy of its
-own.  The resolved tree is written beside every output (``*_config.yaml``).
+own.  With ``imu.noise_from_rest`` (the default) and the recording's IMU stream given, a span of the
+stream at rest raises that noise to what the sensor shows there, vibration included
+(:func:`visfm_gtsam.imu_noise.measure_rest_noise`; the summary and ``imu_noise`` say so).  The
+resolved tree is written beside every output (``*_config.yaml``).
 
 Presets (``configs/*.yaml``) state only what they change; every other value is the default here.
 The former section name ``policy`` (before the tree had an ``init`` section) is still read, in
@@ -38,7 +41,7 @@ from ..config import apply_overrides, from_mapping, load_yaml
 from ..errors import ConfigError, InputError
 from ..frontend.config import FrontendConfig
 from ..graph.refine import RefineConfig
-from ..imu_noise import EUROC_IMU_NOISE, ImuNoiseModel
+from ..imu_noise import EUROC_IMU_NOISE, ImuNoiseModel, floor_at_rest, measure_rest_noise
 from .initialise import INIT_REFINE
 from .smoother import SmootherConfig
 
@@ -56,7 +59,10 @@ class ImuConfig:
     gyro_noise_density rad/s/sqrt(Hz), gyro_random_walk rad/s^2/sqrt(Hz), acc_noise_density
     m/s^2/sqrt(Hz), acc_random_walk m/s^3/sqrt(Hz); each None = the calibration's stated value,
     else EuRoC's.  integration_sigma: gtsam's integration uncertainty, m/s^2/sqrt(Hz).
-    gravity: magnitude enforced by the closed form and used by every graph, m/s^2."""
+    gravity: magnitude enforced by the closed form and used by every graph, m/s^2.
+    noise_from_rest: when the recording's IMU stream has a span at rest (>= 2 s), raise the noise
+    to the level it shows there if that is more than 1.5x higher (:func:`visfm_gtsam.imu_noise.floor_at_rest`:
+    a datasheet density is a bench value; on the MAV of EuRoC the rotors make it 7-8x)."""
 
     gyro_noise_density: float | None = None
     gyro_random_walk: float | None = None
@@ -64,8 +70,10 @@ class ImuConfig:
     acc_random_walk: float | None = None
     integration_sigma: float = EUROC_IMU_NOISE.integration_sigma
     gravity: float = 9.81
+    noise_from_rest: bool = True
 
     def __post_init__(self):
+        check_bool("imu.noise_from_rest", self.noise_from_rest)
         for name in _NOISE_FIELDS:
             finite_scalar(f"imu.{name}", getattr(self, name), positive=True, allow_none=True)
         finite_scalar("imu.integration_sigma", self.integration_sigma, positive=True)
@@ -262,10 +270,15 @@ class VioConfig:
         """The former name of the ``init`` section."""
         return self.init
 
-    def resolved(self, stated_noise: ImuNoiseModel | None = None) -> "VioConfig":
+    def resolved(self, stated_noise: ImuNoiseModel | None = None, imu=None) -> "VioConfig":
         """The tree with the IMU noise resolved (:meth:`ImuConfig.noise`) and written into the LM graph
-        and the smoother: what every stage then reads."""
+        and the smoother: what every stage then reads.  imu: the recording's IMU stream (an
+        ``ImuData``); with ``imu.noise_from_rest`` its span at rest, if any, raises the noise
+        (:func:`visfm_gtsam.imu_noise.floor_at_rest`)."""
         noise = self.imu.noise(stated_noise)
+        if imu is not None and self.imu.noise_from_rest:
+            rest = measure_rest_noise(imu.t, imu.gyro, imu.acc, gravity=self.imu.gravity)
+            noise = floor_at_rest(noise, rest, max_scale=self.init.refine.imu_scale_bounds[1])
         refine = dataclasses.replace(self.init.refine, graph=dataclasses.replace(self.init.refine.graph, imu=noise))
         return dataclasses.replace(self, init=dataclasses.replace(self.init, refine=refine),
                                    smoother=dataclasses.replace(self.smoother, imu=noise))
