@@ -395,6 +395,19 @@ MUTATIONS = [
       "                                   smoother=dataclasses.replace(self.smoother, imu=noise))",
       "                                   smoother=self.smoother)",
       ("tests/vio/test_init_policy.py", "-k", "noise"), why="the resolved IMU noise does not reach the smoother"),
+    # ------------------------------------------------------------------ IMU noise at rest
+    M("rest_noise_allan_no_sqrt_tau", "imu_noise", "visfm_gtsam/imu_noise.py",
+      "return np.sqrt(0.5 * np.mean(d * d, axis=0) * tau)",
+      "return np.sqrt(0.5 * np.mean(d * d, axis=0))",
+      ("tests/test_imu_noise.py",), why="Allan deviation taken for the density (tau dropped)"),
+    M("rest_noise_not_applied", "imu_noise", "visfm_gtsam/vio/config.py",
+      "            noise = floor_at_rest(noise, rest, max_scale=self.init.refine.imu_scale_bounds[1])\n",
+      "            pass\n",
+      ("tests/test_imu_noise.py",), why="the measured rest noise never reaches the stages"),
+    M("rest_noise_span_untrimmed_motion", "imu_noise", "visfm_gtsam/imu_noise.py",
+      "if (np.abs(mg[i:j + 1] - cg).max() > gyro_tol) or (np.abs(ma[i:j + 1] - ca).max() > acc_tol):",
+      "if False:",
+      ("tests/test_imu_noise.py",), why="motion accepted as rest: the span runs into the motion"),
 ]
 
 
