@@ -146,7 +146,9 @@ class FrameStream:
     parallel.  After the iteration, :attr:`stats` and :attr:`snapshot` hold what the front end
     reported, :attr:`skipped` and :attr:`blackouts` its skipped frames and spans without tracks (as
     :class:`Recording`'s, also when the child stopped on an error).  A failure in the child is
-    raised in the caller as the same error type.  Iterable once.
+    raised in the caller as the same error type.  Iterable once.  :meth:`start` starts the child
+    before the iteration (the caller can do other work while the front end opens the source and
+    tracks its first frames); iterating starts it otherwise.
 
     spec: what the child opens -- ("euroc", mav0 folder, camera names, t0_ns, timeshift s, calib,
     imu_calib, options) or ("rosbag", path, calib, imu_calib, options), options a dict of
@@ -167,22 +169,30 @@ class FrameStream:
         self.skipped: list = []
         self.blackouts: list = []
         self._used = False
+        self._child = None  # (process, queue) once started
 
     def __len__(self) -> int:
         return int(self.n_frames or 0)
 
-    def __iter__(self):
+    def start(self) -> None:
+        """Start the front-end process now (nothing happens when it has started already)."""
         import multiprocessing as mp
-
-        from .types import Frame
 
         if self._used:
             raise InputError("frames", "a FrameStream iterated once (load the recording again)", "a second pass")
+        if self._child is None:
+            ctx = mp.get_context("spawn")
+            q = ctx.Queue(maxsize=self.queue_frames)
+            proc = ctx.Process(target=_stream_child, args=(self.spec, self.frontend, q), daemon=True)
+            proc.start()
+            self._child = (proc, q)
+
+    def __iter__(self):
+        from .types import Frame
+
+        self.start()
         self._used = True
-        ctx = mp.get_context("spawn")
-        q = ctx.Queue(maxsize=self.queue_frames)
-        proc = ctx.Process(target=_stream_child, args=(self.spec, self.frontend, q), daemon=True)
-        proc.start()
+        proc, q = self._child
         try:
             while True:
                 try:

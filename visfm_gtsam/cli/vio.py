@@ -13,6 +13,17 @@ from ._paths import output_path, write_resolved_config
 __all__ = ["run_vio_command"]
 
 
+def _load_kernels() -> None:
+    """Load the compiled p2o kernels from numba's cache now, when the automatic backend is numba (the
+    initialisation would load them at its first window); nothing on a cold cache or another backend."""
+    from ..backend import resolve
+
+    if resolve(None) == "numba":
+        from ..warmup import warm_up
+
+        warm_up()
+
+
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
                     recording=None, print_fn=print, tracks: str = "auto", calib=None, imu_calib=None,
                     strict: bool = False, max_imu_gap=None, cameras=None, rerun=None, rerun_every: int = 4) -> int:
@@ -41,6 +52,10 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
                          frontend=cfg.frontend, strict=strict, max_imu_gap=max_imu_gap,
                          cameras=cameras) if recording is None else recording
     cfg = cfg.resolved(rec.imu_noise)
+    start = getattr(rec.frames, "start", None)
+    if start is not None:  # the front end opens the source and tracks its first frames meanwhile
+        start()
+        _load_kernels()
     bar = None
     if progress:
         from tqdm import tqdm
