@@ -81,7 +81,7 @@ def test_keyframe_states_cover_the_whole_run(stream, runs):
 
 
 def test_lag_in_keyframes(stream):
-    cfg = SmootherConfig(pixel_sigma=0.5, lag=None, lag_keyframes=6)
+    cfg = SmootherConfig(pixel_sigma=0.5, lag=None, lag_keyframes=6, marginalize_slack=0.0)
     assert cfg.fixed_lag
     s = stream
     R, p = s.pose([0.0])
@@ -94,6 +94,28 @@ def test_lag_in_keyframes(stream):
     assert len(sm.keyframe_states()) == sm.stats["keyframes"] + 1
 
 
+def test_batched_marginalisation_in_keyframes(stream):
+    """lag_keyframes = 6 (stamps 5 behind the newest) with slack 0.5 (2.5 keyframes): the window grows to 8
+    keyframes (the oldest 7 behind the newest); at the next keyframe the oldest is 8 behind, past lag + slack, and
+    the 3 older than the lag leave in one update (back to 6) -- every third keyframe once the window is full."""
+    cfg = SmootherConfig(pixel_sigma=0.5, lag=None, lag_keyframes=6, marginalize_slack=0.5)
+    s = stream
+    R, p = s.pose([0.0])
+    sm = VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
+                                config=cfg, imu=s.imu)
+    sizes, left = [], []
+    for f in s.frames[1:int(0.6 * len(s.frames))]:
+        n_before = sm.stats["keyframes_marginalized"]
+        if sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs).keyframe:
+            sizes.append(len(sm._kf_t))
+            left.append(sm.stats["keyframes_marginalized"] - n_before)
+    assert sm.stats["resets"] == 0 and len(sizes) > 12
+    full = sizes.index(8)
+    assert all(6 <= n <= 8 for n in sizes[full:]), sizes
+    assert set(left[full:]) <= {0, 3} and set(left[:full]) == {0}, left
+    assert len(sm.keyframe_states()) == sm.stats["keyframes"] + 1
+
+
 @pytest.mark.parametrize("kwargs, field", [
     (dict(lag=-1.0), "smoother.lag"),
     (dict(lag=float("nan")), "smoother.lag"),
@@ -102,6 +124,8 @@ def test_lag_in_keyframes(stream):
     (dict(lag=None, lag_keyframes=3), "smoother.lag_keyframes"),  # < lm_min_obs + 1
     (dict(lag=None, lag_keyframes=2.5), "smoother.lag_keyframes"),
     (dict(lag=5.0, lag_keyframes=10), "smoother.lag_keyframes"),
+    (dict(marginalize_slack=-0.1), "smoother.marginalize_slack"),
+    (dict(marginalize_slack=float("inf")), "smoother.marginalize_slack"),
 ])
 def test_bad_lag_config(kwargs, field):
     with pytest.raises(InputError, match=field):

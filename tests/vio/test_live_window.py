@@ -10,7 +10,7 @@ from visfm_gtsam.metrics import ate_rmse
 from visfm_gtsam.sim import ImuNoise
 from visfm_gtsam.sim.scene import make_rig
 from visfm_gtsam.sim.stream import simulate_stream
-from visfm_gtsam.vio.smoother import MONO_MAX_LAG_FACTOR, SmootherConfig, VioSmoother
+from visfm_gtsam.vio.smoother import MONO_MAX_LAG_FACTOR, MULTI_CAMERA_MARGINALIZE_SLACK, SmootherConfig, VioSmoother
 
 NOISE = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3, gyro_random_walk=1.9e-5, acc_random_walk=3e-3,
                  gyro_bias=(0.01, -0.02, 0.015), acc_bias=(0.05, -0.08, 0.1))
@@ -52,15 +52,16 @@ def runs(stream):
 
 
 def test_window_stays_within_max_lag_and_opens_for_live_landmarks(runs):
-    for name, bound in (("live", MAX_LAG), ("lag", LAG)):
+    slack = LAG * SmootherConfig().slack_fraction(2)  # batched marginalisation: the window may pass the lag by it
+    for name, bound in (("live", max(MAX_LAG, LAG + slack)), ("lag", LAG + slack)):
         sm, _, rec = runs[name]
         assert sm.stats["resets"] == 0
         age = np.array([t - t_old for t, t_old, _ in rec])
         assert age.max() <= bound + 1e-6, (name, age.max())
-    # without max_lag the oldest keyframe is never older than the lag; with it, keyframes holding live landmarks
-    # stay past the lag (measured: the window is older than the lag at most keyframes once it has filled)
+    # without max_lag the oldest keyframe is never older than the lag plus the slack; with it, keyframes holding
+    # live landmarks stay past that (measured: at most keyframes once the window has filled)
     live = np.array([t - t_old for t, t_old, _ in runs["live"][2]])
-    assert np.mean(live[live > 0] > LAG + 1e-6) > 0.5
+    assert np.mean(live[live > 0] > LAG + slack + 1e-6) > 0.5
     assert runs["live"][0].stats["keyframes_marginalized"] > 0  # the bound still marginalises
 
 
@@ -128,6 +129,8 @@ def test_default_factor_follows_the_rig():
     cfg = SmootherConfig()
     assert cfg.max_lag_factor is None
     assert cfg.window_factor(1) == MONO_MAX_LAG_FACTOR and cfg.window_factor(2) == 1.0
+    assert cfg.slack_fraction(1) == 0.0 and cfg.slack_fraction(2) == MULTI_CAMERA_MARGINALIZE_SLACK
+    assert SmootherConfig(marginalize_slack=0.5).slack_fraction(1) == 0.5
     assert SmootherConfig(max_lag_factor=2.0).window_factor(1) == 2.0
 
 

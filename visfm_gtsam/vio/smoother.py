@@ -61,7 +61,17 @@ admission of landmarks).
    forgotten (a landmark seen again later starts a new track under the same
    key), and the IMU buffer keeps only samples from the newest keyframe on,
    so the smoother's own bookkeeping is bounded too (plus 22 floats per
-   keyframe for :meth:`VioSmoother.keyframe_states`).  Live landmarks
+   keyframe for :meth:`VioSmoother.keyframe_states`).  Batches
+   (``marginalize_slack``; by default 0.2 with two or more cameras, 0 -- off --
+   with one): keyframes older than the lag stay (re-stamped at
+   the lag's horizon, as below) until the oldest is ``marginalize_slack`` x the
+   lag past it, then all of them leave in one update.  An update that
+   marginalises re-eliminates nearly the whole window (gtsam's constrained
+   ordering moves the leaving variables to the leaves, and the anchor moves with
+   them), one that does not only the part the new factors touch: on a rendered
+   20 s stereo walk and a 15 s flight (752 x 480, 5 s lag) a slack of 0.2 cut
+   the mean keyframe update about 2x with the same ATE
+   (scripts/bench_vio_speed.py).  Live landmarks
    (``max_lag_factor``; by default 3 with one camera, 1 -- off -- with
    more): a keyframe older than the lag is kept while it holds a factor of a
    landmark still being observed (its newest factor within the lag), up to
@@ -109,7 +119,8 @@ from ..states import StateTrajectory
 from .keyframes import KeyframeConfig, KeyframePolicy
 from .landmarks import Landmarks
 
-__all__ = ["SmootherConfig", "KeyframeConfig", "FrameEstimate", "VioSmoother", "check_frame", "MONO_MAX_LAG_FACTOR"]
+__all__ = ["SmootherConfig", "KeyframeConfig", "FrameEstimate", "VioSmoother", "check_frame", "MONO_MAX_LAG_FACTOR",
+           "MULTI_CAMERA_MARGINALIZE_SLACK"]
 
 _log = logging.getLogger(__name__)
 
@@ -118,6 +129,12 @@ _log = logging.getLogger(__name__)
 #: factor cost embedded V1_01 ~40 % of its online accuracy; stereo lost nothing to the plain lag and would pay
 #: ~2x per update for the longer window (docs/long_runs.md).
 MONO_MAX_LAG_FACTOR = 3.0
+
+#: ``SmootherConfig.marginalize_slack`` left None, two or more cameras: keyframes leave in batches once the oldest is
+#: 0.2 x the lag past it.  On a rendered 20 s stereo walk and a 15 s flight it halved the mean keyframe update with
+#: the same ATE; with one camera the live window (:data:`MONO_MAX_LAG_FACTOR`) keeps the oldest keyframes anyway,
+#: and the monocular stream of tests/vio/test_live_window.py lost accuracy with it, so it stays 0 there.
+MULTI_CAMERA_MARGINALIZE_SLACK = 0.2
 
 
 @dataclass(frozen=True)
@@ -134,7 +151,11 @@ class SmootherConfig:
     must then be None).  max_lag_factor (>= 1; fixed lag only): a keyframe older than the lag stays while it
     holds a factor of a landmark still being observed (newest factor within the lag), up to max_lag_factor x
     the lag (in the window's unit: s, or keyframe indices); 1: every keyframe leaves at the lag; None:
-    :data:`MONO_MAX_LAG_FACTOR` for a one-camera rig, 1 for more (measured: docs/long_runs.md).  lag and
+    :data:`MONO_MAX_LAG_FACTOR` for a one-camera rig, 1 for more (measured: docs/long_runs.md).
+    marginalize_slack (>= 0, a fraction of the lag; fixed lag only): keyframes leave in batches -- none while
+    the oldest is within lag x (1 + marginalize_slack), then every one older than the lag at once; 0: one
+    update after another marginalises; None: :data:`MULTI_CAMERA_MARGINALIZE_SLACK` for a rig of two or more
+    cameras, 0 for one (:meth:`slack_fraction`).  lag and
     lag_keyframes both None: full iSAM2, which keeps every keyframe and landmark (cost and memory grow with
     the run; see docs/long_runs.md).  anchor_sigma (m for position, rad for yaw) and
     anchor_tilt_sigma (rad): the fixed-lag gauge anchor on the oldest window keyframe.  reset_sigmas:
@@ -165,6 +186,7 @@ class SmootherConfig:
     lag: float | None = 5.0
     lag_keyframes: int | None = None
     max_lag_factor: float | None = None
+    marginalize_slack: float | None = None
     anchor_sigma: float = 0.1
     anchor_tilt_sigma: float = 10.0
     reset_sigmas: tuple[float, float, float, float, float] = (0.01, 0.05, 0.1, 0.1, 0.01)
@@ -210,6 +232,7 @@ class SmootherConfig:
         if self.lag is not None and self.lag_keyframes is not None:
             raise InputError("smoother.lag_keyframes", "None when smoother.lag is set (the window is measured in "
                              "seconds or in keyframes, not both)", repr(self.lag_keyframes))
+        finite_scalar("smoother.marginalize_slack", self.marginalize_slack, nonneg=True, allow_none=True)
         f = finite_scalar("smoother.max_lag_factor", self.max_lag_factor, positive=True, allow_none=True)
         if f is not None and f < 1:
             raise InputError("smoother.max_lag_factor", "None or a factor >= 1 (1: keyframes leave at the lag)",
@@ -220,6 +243,12 @@ class SmootherConfig:
         if self.max_lag_factor is not None:
             return float(self.max_lag_factor)
         return MONO_MAX_LAG_FACTOR if n_cameras == 1 else 1.0
+
+    def slack_fraction(self, n_cameras: int) -> float:
+        """The marginalize_slack in force for a rig of ``n_cameras`` (None resolved: docs of the field)."""
+        if self.marginalize_slack is not None:
+            return float(self.marginalize_slack)
+        return MULTI_CAMERA_MARGINALIZE_SLACK if n_cameras > 1 else 0.0
 
 
 def check_frame(rig: Rig, t, cam, point_id, xy, t_obs=None, prefix: str = ""):
@@ -376,6 +405,7 @@ class VioSmoother:
             float(config.lag) if config.lag is not None else float(config.lag_keyframes - 1))
         # the longest a keyframe holding a live landmark may stay, same unit
         self._max_lag = None if self._lag is None else self._lag * config.window_factor(len(rig))
+        self._slack = 0.0 if self._lag is None else self._lag * config.slack_fraction(len(rig))
         self._log = _KeyframeLog()
         self._anchor = None  # (keyframe, factor index) of the gauge anchor
         self.stats = {"frames": 0, "keyframes": 0, "landmarks_added": 0, "observations_rejected": 0,
@@ -423,17 +453,20 @@ class VioSmoother:
         """(keyframes that the update stamped with keyframe ``k_new`` marginalises, keyframes older than the lag
         that it keeps), both oldest first.  A keyframe older than the lag is kept while it holds a factor of a
         landmark whose newest factor is within the lag, up to ``max_lag_factor`` x the lag; the window stays
-        contiguous (the first kept keyframe keeps all newer ones)."""
+        contiguous (the first kept keyframe keeps all newer ones).  While the oldest keyframe is within the lag plus
+        ``marginalize_slack`` x the lag, every keyframe is kept (batched marginalisation)."""
         if self._lag is None:
             return [], []
         now = self._stamp(k_new)
         horizon, hard = now - self._lag, now - self._max_lag
         gone, kept = [], []
+        # batched marginalisation: nothing leaves while the oldest keyframe is within the lag plus the slack
+        hold = self._stamp(next(iter(self._kf_t))) >= horizon - self._slack
         for k in self._kf_t:  # insertion order = time order
             s = self._stamp(k)
             if k == k_new or s >= horizon:
                 break
-            if kept or (s >= hard and self._holds_live_landmark(k, horizon)):
+            if kept or hold or (s >= hard and self._holds_live_landmark(k, horizon)):
                 kept.append(k)
             else:
                 gone.append(k)
