@@ -316,3 +316,39 @@ def test_window_must_be_a_window():
     with pytest.raises(InputError) as e:
         estimate_time_offset("window")
     assert e.value.field == "window"
+
+
+def test_std_counts_the_imu_noise():
+    """The images' std alone ignores the IMU: on an IMU 10x noisier than EuRoC's (white noise; stereo, 0.3 px,
+    15 frames every 3rd, the initialisation's window), the estimate's RMS error over 12 IMU noise draws was 1.81
+    ms, the images' std 0.09 ms (20x too small), and with the IMU's share (``imu_noise``) 1.74 ms.  Bounds:
+    RMS / std within 0.6-1.6 (the RMS of 12 draws has ~20 % sampling error) with the share, > 5 without."""
+    from visfm_gtsam.imu_noise import EUROC_IMU_NOISE as E
+
+    noise = ImuNoise(gyro_noise_density=10 * E.gyro_noise_density, acc_noise_density=10 * E.acc_noise_density,
+                     gyro_random_walk=1e-9, acc_random_walk=1e-9)
+    td = 0.015
+    err, std_with, std_without = [], [], []
+    for k in range(12):
+        seq = make_sequence(seed=1, stereo=True, noise=noise, rng_seed=200 + k)
+        w = camera_stamps(seq.window(20, 15, 3, rng=np.random.default_rng(k), sigma_px=0.3).window, td)
+        plain = estimate_time_offset(w)
+        full = estimate_time_offset(w, imu_noise=noise.model)
+        assert full.observable and plain.observable
+        assert full.time_offset == plain.time_offset  # the share changes the std, not the estimate
+        assert full.std_pixels == pytest.approx(plain.std, rel=1e-12) and full.std_imu > 0
+        assert full.std == pytest.approx(np.hypot(full.std_pixels, full.std_imu))
+        err.append(full.time_offset - td)
+        std_with.append(full.std)
+        std_without.append(plain.std)
+    rms = float(np.sqrt(np.mean(np.square(err))))
+    assert 0.6 < rms / np.median(std_with) < 1.6
+    assert rms / np.median(std_without) > 5.0
+
+
+def test_imu_noise_argument_checked():
+    sw = sim_window(True, 20)
+    with pytest.raises(InputError, match="imu_noise"):
+        estimate_time_offset(sw.window, imu_noise=0.002)
+    with pytest.raises(InputError, match="rng"):
+        estimate_time_offset(sw.window, imu_noise=ImuNoise(gyro_noise_density=1e-4), rng=3)

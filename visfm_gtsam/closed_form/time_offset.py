@@ -48,11 +48,19 @@ v0, g0, b_a and the points exactly.
    re-fitted, m^2/s^2), ``sensitivity_px_per_ms`` the RMS angular residual
    change (pixel equivalents through the rig's mean focal length) that 1 ms
    of td causes with b_g re-fitted: how flat the cost is, independent of the
-   noise level.
+   noise level.  The cost's own scatter sees only the images (``std_pixels``):
+   with ``imu_noise`` given, the IMU's share is added (``std_imu``): draws of
+   the IMU's white noise and bias random walk (that model's densities, on the
+   samples the window spans) perturb the residual at the estimate, and the
+   Gauss-Newton step each perturbation causes, -(J^T J)^-1 J^T dr, is the
+   estimate's first-order error from it; ``std_imu`` is their RMS over
+   ``imu_draws`` draws (one p2o solve each) and ``std = sqrt(std_pixels^2 +
+   std_imu^2)``.  Without it a noisy IMU's estimate was several times its std
+   (EuRoC V1_02, real IMU: -2.47 +- 0.09 ms where the ground truth says 0).
 8. Cost curve: the grid at the final b_g, plus the estimate (``cost_curve``).
 9. Verdict (``observable``, ``reason``; every failing test is named): the
    estimate within ``max(edge_margin, 2 std)`` of a bound of ``search`` (the
-   minimum is on the edge or beyond it); a flat cost (``std > max_std`` or
+   minimum is on the edge or beyond it); a flat cost (``std_pixels > max_std`` or
    ``sensitivity_px_per_ms < min_sensitivity_px_per_ms``); the p2o solve at
    the estimate failing its own gates.  When td is not observable the
    estimate is ``prior``, b_g is ``init`` and ``result`` / ``window`` are the
@@ -107,7 +115,8 @@ import numpy as np
 
 from .._checks import check_bool, check_int, finite_scalar, float_array
 from ..errors import InputError
-from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, Observations, Window
+from ..imu_noise import ImuNoiseModel
+from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, ImuData, Observations, Window
 from .gates import QualityGates
 from .gyro_bias import GyroBiasEstimate, estimate_gyro_bias
 from .p2o import solve_p2o_residuals
@@ -137,6 +146,8 @@ class TimeOffsetEstimate:
     variation of the frame-to-frame mean angular rate and linear acceleration.
     n_dropped: observations dropped so the IMU covers every shift of the search.
     iterations (LM), n_solves (p2o solves), elapsed (s), converged (LM).
+    std_pixels, std_imu: the images' and the IMU's shares of ``std``, s (step 7;
+    std_imu 0 when no IMU noise was given).
     """
 
     time_offset: float
@@ -160,6 +171,8 @@ class TimeOffsetEstimate:
     n_solves: int
     elapsed: float
     converged: bool
+    std_pixels: float = float("inf")
+    std_imu: float = 0.0
 
     @property
     def cost_curve(self) -> tuple[np.ndarray, np.ndarray]:
@@ -237,13 +250,33 @@ def _fixed_set(window: Window, s_lo: float, s_hi: float) -> tuple[Window | None,
     return Window(window.imu, window.rig, kept, min(t0, float(kept.t.min())), window.max_imu_gap), n_drop, ""
 
 
+def _perturbed_imu(imu: ImuData, noise: ImuNoiseModel, rng: np.random.Generator, t_lo: float,
+                   t_hi: float) -> ImuData:
+    """``imu`` plus one draw of ``noise`` on its samples in [t_lo, t_hi]: white noise (density x sqrt(rate)
+    per sample) and a bias random walk starting at zero at t_lo."""
+    t = imu.t
+    i0, i1 = int(t.searchsorted(t_lo, side="left")), int(t.searchsorted(t_hi, side="right"))
+    i0, i1 = max(i0 - 1, 0), min(i1 + 1, t.shape[0])
+    n = i1 - i0
+    dt = float(np.median(np.diff(t))) if t.shape[0] > 1 else 0.0
+    gyro, acc = imu.gyro.copy(), imu.acc.copy()
+    if n > 0 and dt > 0:
+        sq = np.sqrt(dt)
+        for out, dens, walk in ((gyro, noise.gyro_noise_density, noise.gyro_random_walk),
+                                (acc, noise.acc_noise_density, noise.acc_random_walk)):
+            out[i0:i1] += dens / sq * rng.standard_normal((n, 3))
+            out[i0:i1] += np.cumsum(walk * sq * rng.standard_normal((n, 3)), axis=0)
+    return ImuData(t, gyro, acc)
+
+
 def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float = 0.0, init=None,
                          acc_bias: bool = False, gravity: float | None = 9.81, scan_step: float = 0.01,
                          max_iterations: int = 10, tol_time: float = 1e-6, tol: float = 1e-6,
                          time_step: float = 1e-5, step: float = 1e-5, min_rate_excitation: float = 0.02,
                          min_acc_excitation: float = 0.1, max_std: float = 0.00075,
                          min_sensitivity_px_per_ms: float = 0.005, edge_margin: float = 1e-4,
-                         gates: QualityGates | None = None,
+                         gates: QualityGates | None = None, imu_noise: ImuNoiseModel | None = None,
+                         imu_draws: int = 24, rng: np.random.Generator | None = None,
                          backend: str | None = None) -> TimeOffsetEstimate:
     """Camera-IMU time offset td (s) and gyroscope bias minimising the p2o residual of ``window``.
 
@@ -260,7 +293,10 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
     measurements behind the defaults); edge_margin: the smallest distance of
     an accepted estimate from a bound of ``search``, s (0.1 ms; twice the std
     when that is larger).  acc_bias, gravity, gates, backend: as for
-    :func:`solve_p2o`.
+    :func:`solve_p2o`.  imu_noise: the IMU's noise model, whose share of the
+    estimate's error is added to ``std`` (step 7; None: the IMU is taken as
+    exact, ``std`` is the images' alone); imu_draws: its draws; rng: their
+    generator (default ``np.random.default_rng(0)``: the same std every run).
 
     Caller mistakes raise InputError; an unobservable offset comes back with
     ``observable=False``, a reason, and ``time_offset = prior``.
@@ -286,6 +322,11 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
     max_std = finite_scalar("max_std", max_std, positive=True)
     min_sens = finite_scalar("min_sensitivity_px_per_ms", min_sensitivity_px_per_ms, nonneg=True)
     edge_margin = finite_scalar("edge_margin", edge_margin, nonneg=True)
+    if imu_noise is not None and not isinstance(imu_noise, ImuNoiseModel):
+        raise InputError("imu_noise", "None or an ImuNoiseModel", type(imu_noise).__name__)
+    check_int("imu_draws", imu_draws, minimum=2)
+    if rng is not None and not isinstance(rng, np.random.Generator):
+        raise InputError("rng", "None or a numpy.random.Generator", type(rng).__name__)
 
     n_solves = 0
 
@@ -308,7 +349,8 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
         return est
 
     def finish(*, td, w, observable, reason, bg=None, res=None, cost=None, candidate=np.nan, std=np.inf,
-               offsets=(), costs=(), curvature=np.nan, sens=np.nan, iterations=0, converged=False):
+               offsets=(), costs=(), curvature=np.nan, sens=np.nan, iterations=0, converged=False,
+               std_pixels=np.inf, std_imu=0.0):
         return TimeOffsetEstimate(
             time_offset=float(td), std=float(std), observable=bool(observable), reason=reason,
             candidate=float(candidate), gyro_bias=np.array(b_init if bg is None else bg, dtype=float),
@@ -317,7 +359,7 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
             cost=float(cost0 if cost is None else cost), curvature=float(curvature),
             sensitivity_px_per_ms=float(sens), rate_excitation=rate, acc_excitation=acc, n_dropped=n_dropped,
             iterations=int(iterations), n_solves=n_solves, elapsed=time.perf_counter() - t_start,
-            converged=bool(converged))
+            converged=bool(converged), std_pixels=float(std_pixels), std_imu=float(std_imu))
 
     # 1. one observation set for every shift of the search
     base, n_dropped, why = _fixed_set(window, lo - prior, hi - prior)
@@ -436,7 +478,8 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
     n_obs = r.shape[0] // 3
     n_free = (9 if acc_bias else 6) - (0 if gamma is None else 1)
     dof = max(2 * n_obs - 3 * len(res.point_ids) - n_free - 4, 1)
-    std = curvature = np.inf
+    std = curvature = std_pixels = np.inf
+    std_imu = 0.0
     sens = 0.0
     if np.all(np.isfinite(J)):
         JtJ = J.T @ J
@@ -447,6 +490,23 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
         if cov is not None and cov[0, 0] > 0:
             std = float(np.sqrt(cov[0, 0] * cost / dof))
             curvature = float(2.0 / cov[0, 0])
+            if imu_noise is not None and imu_noise.usable and np.isfinite(std):
+                # the IMU's share: the first-order change of td under draws of the IMU's noise
+                gen = np.random.default_rng(0) if rng is None else rng
+                row = cov[0] @ J.T
+                w_x = w
+                imu_x = w_x.imu.slice(float(w_x.t0), float(w_x.t_end))
+                d_td = np.empty(imu_draws)
+                for k in range(imu_draws):
+                    noisy = _perturbed_imu(imu_x, imu_noise, gen, float(w_x.t0), float(w_x.t_end))
+                    w_k = Window(noisy, w_x.rig, w_x.obs, w_x.t0, w_x.max_imu_gap)
+                    n_solves += 1
+                    _, r_k = solve_p2o_residuals(w_k, acc_bias=acc_bias, gravity=gamma, gyro_bias=x[1:],
+                                                 gates=gates, backend=backend)
+                    d_td[k] = -float(row @ (r_k.reshape(-1) - r))
+                std_imu = float(np.sqrt(np.mean(d_td * d_td))) if np.all(np.isfinite(d_td)) else np.inf
+        std_pixels = std
+        std = float(np.hypot(std_pixels, std_imu))
         Jb = J[:, 1:]
         coef, *_ = np.linalg.lstsq(Jb, J[:, 0], rcond=None)
         j_perp = (J[:, 0] - Jb @ coef).reshape(-1, 3)
@@ -469,14 +529,14 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
     if td - lo < margin or hi - td < margin:
         reasons.append(f"the minimum {td:+.5f} s is within {margin:.2g} s of the edge of the search range "
                        f"[{lo:+.4f}, {hi:+.4f}] s (widen it, or the offset is not observable)")
-    if not std <= max_std or sens < min_sens:
-        reasons.append(f"flat cost: std {std:.3g} s (limit {max_std:g}), sensitivity {sens:.3g} px per ms "
+    if not std_pixels <= max_std or sens < min_sens:
+        reasons.append(f"flat cost: std {std_pixels:.3g} s (limit {max_std:g}), sensitivity {sens:.3g} px per ms "
                        f"(minimum {min_sens:g})")
     if not res.ok:
         reasons.append(f"the p2o solve at the estimate failed ({res.status}): {res.reason}")
     reason = "; ".join(reasons)
     common = dict(candidate=td, std=std, offsets=offsets, costs=costs, curvature=curvature, sens=sens,
-                  iterations=it, converged=converged)
+                  iterations=it, converged=converged, std_pixels=std_pixels, std_imu=std_imu)
     if reason:
         return finish(td=prior, w=base, observable=False, reason=reason, **common)
     return finish(td=td, bg=bg, res=res, w=w, observable=True, reason="", cost=cost, **common)

@@ -194,7 +194,7 @@ def initialise_from(imu: ImuData, rig: Rig, frames, i0: int, config: InitConfig 
             if w0 is not None:
                 est = estimate_time_offset(w0, search=(prior + tc.search[0], prior + tc.search[1]), prior=prior,
                                            acc_bias=tc.acc_bias or config.acc_bias, gravity=gravity,
-                                           gates=config.gates)
+                                           gates=config.gates, imu_noise=config.refine.graph.imu)
                 memo[key] = est
         if est is not None and est.observable:
             delta = float(est.time_offset - prior)

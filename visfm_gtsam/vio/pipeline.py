@@ -357,7 +357,7 @@ class VioPipeline:
                 est = estimate_time_offset(w, search=(before + tc.search[0], before + tc.search[1]),
                                            prior=self._prior_offset, init=self.smoother.estimate().gyro_bias,
                                            acc_bias=tc.acc_bias or c.acc_bias, gravity=self.config.gravity,
-                                           gates=c.gates)
+                                           gates=c.gates, imu_noise=self.config.imu_noise)
                 observable, reason = bool(est.observable), est.reason
             except InputError as exc:  # e.g. the IMU does not cover the shifted window
                 observable, reason = False, str(exc)
