@@ -19,7 +19,9 @@ Recipe:
 
 Prints one row per run, the medians side by side, and ONE JSON object on the last line::
 
-    python scripts/bench_vio_speed.py /work/runs/messy/clean --baseline-tree ../main --repeat 3
+    python scripts/bench_vio_speed.py runs/messy/clean --baseline-tree ../main --repeat 3
+    python scripts/bench_vio_speed.py runs/speed/clean.bag --calib runs/speed/clean-camchain-imucam.yaml \
+        --imu-calib runs/speed/clean-imu.yaml --truth runs/messy/clean --baseline-tree ../main
 """
 
 from __future__ import annotations
@@ -41,12 +43,13 @@ HERE = Path(__file__).resolve().parents[1]
 _TIME_RE = re.compile(r"= ([0-9.]+)x real time")
 
 
-def run_once(tree: Path, folder: Path, out: Path, overrides: list, plots: bool) -> dict:
-    """One ``visfm vio`` process on ``folder`` with ``tree`` first on PYTHONPATH: wall and CPU time, s."""
+def run_once(tree: Path, folder: Path, out: Path, overrides: list, plots: bool, source: list = ()) -> dict:
+    """One ``visfm vio`` process on ``folder`` (an ASL folder, or a bag with ``source`` = its --calib /
+    --imu-calib arguments) with ``tree`` first on PYTHONPATH: wall and CPU time, s."""
     env = dict(os.environ)
     env["PYTHONPATH"] = str(tree) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     env.setdefault("OPENBLAS_NUM_THREADS", "1")
-    cmd = [sys.executable, "-m", "visfm_gtsam.cli", "vio", str(folder), "--out", str(out), "--quiet"]
+    cmd = [sys.executable, "-m", "visfm_gtsam.cli", "vio", str(folder), "--out", str(out), "--quiet", *source]
     cmd += [] if plots else ["--no-plots"]
     for s in overrides:
         cmd += ["--set", s]
@@ -78,7 +81,12 @@ def ate_of(out: Path, truth, t0_abs: float) -> tuple[float, float]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("folder", type=Path, help="EuRoC ASL folder with images and ground truth")
+    ap.add_argument("folder", type=Path, help="EuRoC ASL folder with images and ground truth, or a ROS bag "
+                    "(with --calib and --truth)")
+    ap.add_argument("--calib", type=Path, default=None, help="a bag's Kalibr camchain (visfm vio --calib)")
+    ap.add_argument("--imu-calib", type=Path, default=None, help="a bag's Kalibr imu.yaml (visfm vio --imu-calib)")
+    ap.add_argument("--truth", type=Path, default=None,
+                    help="the ASL folder holding the ground truth (default: FOLDER itself)")
     ap.add_argument("--baseline-tree", type=Path, required=True, help="code tree of the baseline (e.g. main)")
     ap.add_argument("--tree", type=Path, default=HERE, help="code tree measured against it (default: this one)")
     ap.add_argument("--repeat", type=int, default=3)
@@ -92,9 +100,12 @@ def main(argv=None) -> int:
 
     from visfm_gtsam.recording import load_recording
 
-    rec = load_recording(args.folder, stream=True)  # the truth and the clock; the front end is not run here
+    truth_folder = args.truth or args.folder
+    rec = load_recording(truth_folder, stream=True)  # the truth and the clock; the front end is not run here
     if rec.truth is None:
-        ap.error(f"{args.folder}: no ground truth (state_groundtruth_estimate0) to compute the ATE against")
+        ap.error(f"{truth_folder}: no ground truth (state_groundtruth_estimate0) to compute the ATE against")
+    source = [] if args.calib is None else ["--calib", str(args.calib)]
+    source += [] if args.imu_calib is None else ["--imu-calib", str(args.imu_calib)]
     duration = float(rec.duration)
     trees = {"baseline": (args.baseline_tree.resolve(), args.baseline_set),
              "current": (args.tree.resolve(), args.set)}
@@ -104,7 +115,7 @@ def main(argv=None) -> int:
         for i in range(args.repeat):
             for name, (tree, overrides) in trees.items():
                 out = Path(tmp) / f"{name}_{i}.txt"
-                r = run_once(tree, args.folder, out, overrides, not args.no_plots)
+                r = run_once(tree, args.folder.resolve(), out, overrides, not args.no_plots, source)
                 r["ate_final"], r["ate_online"] = ate_of(out, rec.truth, rec.t0_abs)
                 r["rtf"] = duration / r["wall"]
                 rows[name].append(r)

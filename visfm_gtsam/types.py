@@ -336,17 +336,23 @@ def fisheye_bearings(camera: Camera, uv: np.ndarray) -> tuple[np.ndarray, np.nda
     xd = (uv[:, 0] - K[0, 2] - K[0, 1] * yd) / K[0, 0]
     theta_d = np.hypot(xd, yd)
 
-    def f_df(th):
+    def f_df(th, td):
         t2 = th * th
-        f = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3])))) - theta_d
+        f = th * (1 + t2 * (d[0] + t2 * (d[1] + t2 * (d[2] + t2 * d[3])))) - td
         df = 1 + t2 * (3 * d[0] + t2 * (5 * d[1] + t2 * (7 * d[2] + t2 * 9 * d[3])))
         return f, df
 
     theta = theta_d.copy()
-    for _ in range(40):
-        f, df = f_df(theta)
-        theta = theta - f / np.where(np.abs(df) < 1e-12, 1e-12, df)
-    res, df = f_df(theta)
+    active = np.arange(theta.shape[0])
+    for _ in range(40):  # Newton, each pixel until its step stops changing theta (quadratic: ~5 steps)
+        th = theta[active]
+        f, df = f_df(th, theta_d[active])
+        new = th - f / np.where(np.abs(df) < 1e-12, 1e-12, df)
+        theta[active] = new
+        active = active[np.abs(new - th) > 1e-15 * np.maximum(1.0, np.abs(new))]
+        if active.size == 0:
+            break
+    res, df = f_df(theta, theta_d)
     ok = (np.abs(res) < 1e-9) & (theta >= 0) & (theta < np.pi) & (df > 0)
     s = np.where(theta_d > 1e-15, np.sin(theta) / np.where(theta_d > 1e-15, theta_d, 1.0), 1.0)
     return np.stack([xd * s, yd * s, np.cos(theta)], axis=-1), ok

@@ -24,6 +24,15 @@ def _load_kernels() -> None:
         warm_up()
 
 
+def _import_plotting() -> None:
+    """Import matplotlib (Agg) for the plots written at the end; run in a thread while the front end starts
+    and the frames arrive (the main thread mostly waits then), it takes ~0.3 s off the end of the command."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
+
+
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
                     recording=None, print_fn=print, tracks: str = "auto", calib=None, imu_calib=None,
                     strict: bool = False, max_imu_gap=None, cameras=None, rerun=None, rerun_every: int = 4) -> int:
@@ -54,6 +63,10 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     start = getattr(rec.frames, "start", None)
     if start is not None:  # the front end opens the source and tracks its first frames meanwhile
         start()
+    if plots:
+        import threading
+
+        threading.Thread(target=_import_plotting, name="visfm-import-matplotlib", daemon=True).start()
     cfg = cfg.resolved(rec.imu_noise, imu=rec.imu)
     if start is not None:
         _load_kernels()

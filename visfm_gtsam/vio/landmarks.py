@@ -113,14 +113,11 @@ def triangulate_midpoint(T_wc: list, xy: list, focal: list, config) -> np.ndarra
     config (its ``lm_*`` fields).  Returns the world point (3,) or None when a check refuses it.
     """
     c = config
-    centers, rays = [], []
-    for T, x in zip(T_wc, xy):
-        R = T.rotation().matrix()
-        d = R @ np.array([x[0], x[1], 1.0])
-        rays.append(d / np.linalg.norm(d))
-        centers.append(np.asarray(T.translation()))
-    rays = np.array(rays)
-    centers = np.array(centers)
+    M = np.array([T.matrix() for T in T_wc])                      # (n, 4, 4) world <- camera
+    R, centers = M[:, :3, :3], M[:, :3, 3]
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    d = np.einsum("nij,nj->ni", R, np.column_stack([xy, np.ones(xy.shape[0])]))
+    rays = d / np.linalg.norm(d, axis=1, keepdims=True)
     if np.linalg.norm(centers - centers[0], axis=1).max() < c.lm_min_baseline:
         return None
     mean = rays.sum(axis=0)
@@ -130,16 +127,16 @@ def triangulate_midpoint(T_wc: list, xy: list, focal: list, config) -> np.ndarra
         return None
     P = np.eye(3)[None] - rays[:, :, None] * rays[:, None, :]
     A = P.sum(axis=0)
-    if np.linalg.cond(A) > c.lm_max_cond:
+    ev = np.linalg.eigvalsh(A)  # A is symmetric positive semi-definite: its condition number is max / min
+    if not ev[0] > 0 or ev[-1] / ev[0] > c.lm_max_cond:
         return None
     pt = np.linalg.solve(A, np.einsum("nij,nj->i", P, centers))
-    for T, x, f in zip(T_wc, xy, focal):
-        pc = T.transformTo(pt)
-        if not (c.lm_min_depth <= pc[2] <= c.lm_max_depth):
-            return None
-        err = np.hypot(pc[0] / pc[2] - x[0], pc[1] / pc[2] - x[1]) * f
-        if err > c.lm_max_reproj_px:
-            return None
+    pc = np.einsum("nji,nj->ni", R, pt[None, :] - centers)        # the point in each camera
+    if not np.all((pc[:, 2] >= c.lm_min_depth) & (pc[:, 2] <= c.lm_max_depth)):
+        return None
+    err = np.hypot(pc[:, 0] / pc[:, 2] - xy[:, 0], pc[:, 1] / pc[:, 2] - xy[:, 1]) * np.asarray(focal, dtype=float)
+    if np.any(err > c.lm_max_reproj_px):
+        return None
     return pt
 
 
