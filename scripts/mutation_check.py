@@ -408,6 +408,14 @@ MUTATIONS = [
       "if (np.abs(mg[i:j + 1] - cg).max() > gyro_tol) or (np.abs(ma[i:j + 1] - ca).max() > acc_tol):",
       "if False:",
       ("tests/test_imu_noise.py",), why="motion accepted as rest: the span runs into the motion"),
+    M("time_offset_imu_share_dropped", "time_offset", "visfm_gtsam/closed_form/time_offset.py",
+      "std = float(np.hypot(std_pixels, std_imu))",
+      "std = float(std_pixels)",
+      ("tests/closed_form/test_time_offset.py", "-k", "imu_noise"), why="the offset's std without the IMU's share"),
+    M("fisheye_newton_one_step", "types", "visfm_gtsam/types.py",
+      "active = active[np.abs(new - th) > 1e-15 * np.maximum(1.0, np.abs(new))]",
+      "active = active[:0]",
+      ("tests/test_lens.py",), why="the equidistant inversion stopped after one Newton step"),
 ]
 
 
