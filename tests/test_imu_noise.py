@@ -139,3 +139,12 @@ def test_init_json_reports_the_noise_at_rest():
     assert "raised" not in off["imu_noise"]
     # the raised noise makes the reported uncertainty wider (the window's estimate starts from it)
     assert on["tilt_std_deg"] > off["tilt_std_deg"] and on["velocity_std"] > off["velocity_std"]
+
+
+def test_long_rest_is_capped():
+    """A long recording at rest is measured over at most max_duration s (the span stops growing there)."""
+    rng = np.random.default_rng(10)
+    t, gyro, acc = _stream(rng, rest_s=60.0, move_s=1.0, factor=3.0)
+    rest = measure_rest_noise(t, gyro, acc, max_duration=10.0)
+    assert rest is not None and rest.t_end - rest.t_start <= 10.0
+    assert rest.scale_over(EUROC_IMU_NOISE) == pytest.approx(3.0, rel=0.2)

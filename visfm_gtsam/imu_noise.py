@@ -154,8 +154,8 @@ def _allan_density(x: np.ndarray, rate: float, tau: float) -> np.ndarray:
 
 
 def measure_rest_noise(t, gyro, acc, *, block: float = 0.25, min_duration: float = 2.0,
-                       gyro_tol: float = 0.03, acc_tol: float = 0.15, gravity: float = 9.81,
-                       gravity_tol: float = 0.5) -> RestNoise | None:
+                       max_duration: float = 30.0, gyro_tol: float = 0.03, acc_tol: float = 0.15,
+                       gravity: float = 9.81, gravity_tol: float = 0.5) -> RestNoise | None:
     """The longest span of an IMU stream at rest and its effective noise densities, or None.
 
     t (K,) s increasing, gyro (K, 3) rad/s, acc (K, 3) m/s^2 (e.g. an ``ImuData``'s arrays).
@@ -165,7 +165,8 @@ def measure_rest_noise(t, gyro, acc, *, block: float = 0.25, min_duration: float
     2. A span at rest: consecutive blocks whose means stay within ``gyro_tol`` rad/s and ``acc_tol``
        m/s^2 of the span's median block, with |specific force| within ``gravity_tol`` of ``gravity``;
        the longest such span of at least ``min_duration`` s (one block trimmed at each end: the
-       transitions) is measured.
+       transitions) is measured; a span stops growing at ``max_duration`` s (enough samples, and
+       a long recording at rest costs no more).
     3. Effective densities: the median over the axes and :data:`REST_TAUS` of the Allan deviation
        times sqrt(tau) (a white density's value at every tau; vibration that averages out faster
        than white noise shows less at longer tau).
@@ -190,13 +191,14 @@ def measure_rest_noise(t, gyro, acc, *, block: float = 0.25, min_duration: float
     ma = acc[:nb * n].reshape(nb, n, 3).mean(axis=1)
     level = np.abs(np.linalg.norm(ma, axis=1) - gravity) <= gravity_tol
     best = (0, 0)
+    max_blocks = max(int(max_duration / (n * dt)), 3)
     i = 0
     while i < nb:  # greedy: extend a span while its blocks agree with its running median
         if not level[i]:
             i += 1
             continue
         j = i + 1
-        while j < nb and level[j]:
+        while j < nb and level[j] and j - i < max_blocks:
             cg, ca = np.median(mg[i:j + 1], axis=0), np.median(ma[i:j + 1], axis=0)
             if (np.abs(mg[i:j + 1] - cg).max() > gyro_tol) or (np.abs(ma[i:j + 1] - ca).max() > acc_tol):
                 break
