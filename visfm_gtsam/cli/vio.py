@@ -27,10 +27,13 @@ def _load_kernels() -> None:
 def _import_plotting() -> None:
     """Import matplotlib (Agg) for the plots written at the end; run in a thread while the front end starts
     and the frames arrive (the main thread mostly waits then), it takes ~0.3 s off the end of the command."""
-    import matplotlib
+    try:
+        import matplotlib
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot  # noqa: F401
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+    except Exception:  # noqa: BLE001 -- a failed import is raised where the plots are drawn, not in this thread
+        pass
 
 
 def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plots=True, progress=True,
