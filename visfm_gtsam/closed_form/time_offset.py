@@ -55,8 +55,9 @@ v0, g0, b_a and the points exactly.
    Gauss-Newton step each perturbation causes, -(J^T J)^-1 J^T dr, is the
    estimate's first-order error from it; ``std_imu`` is their RMS over
    ``imu_draws`` draws (one p2o solve each) and ``std = sqrt(std_pixels^2 +
-   std_imu^2)``.  Without it a noisy IMU's estimate was several times its std
-   (EuRoC V1_02, real IMU: -2.47 +- 0.09 ms where the ground truth says 0).
+   std_imu^2)``.  Without it, on an IMU 10x noisier than EuRoC's, the RMS error
+   over 12 noise draws was 20x the std; with it, 1.04x
+   (tests/closed_form/test_time_offset.py).
 8. Cost curve: the grid at the final b_g, plus the estimate (``cost_curve``).
 9. Verdict (``observable``, ``reason``; every failing test is named): the
    estimate within ``max(edge_margin, 2 std)`` of a bound of ``search`` (the
