@@ -24,6 +24,16 @@ DATA = ROOT / "tests" / "data"
 EUROC_V102 = DATA / "euroc_v102_imu_gt_40s"
 
 
+def smoother_at_truth(s, config):
+    """A VioSmoother started at the true state of stream ``s`` at t = 0 (zero biases) with its IMU, no
+    observations yet."""
+    from visfm_gtsam.vio.smoother import VioSmoother
+
+    R, p = s.pose([0.0])
+    return VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
+                                  config=config, imu=s.imu)
+
+
 def make_sequence(seed=1, stereo=True, imu_rate=800.0, duration=4.0, row_time=0.0, dist=None,
                   noise=None, rng_seed=None):
     traj = walking_trajectory(np.random.default_rng(seed))

@@ -3,11 +3,13 @@
 import numpy as np
 import pytest
 
+from conftest import smoother_at_truth
+
 from visfm_gtsam import InputError
 from visfm_gtsam.metrics import ate_rmse
 from visfm_gtsam.sim import ImuNoise
 from visfm_gtsam.sim.stream import simulate_stream
-from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
+from visfm_gtsam.vio.smoother import SmootherConfig
 
 NOISE = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3, gyro_random_walk=1.9e-5, acc_random_walk=3e-3,
                  gyro_bias=(0.01, -0.02, 0.015), acc_bias=(0.05, -0.08, 0.1))
@@ -22,9 +24,7 @@ def stream():
 
 def _run(s, config):
     """Smoother from the true state at t = 0 over the whole stream: (smoother, estimates, variables per keyframe)."""
-    R, p = s.pose([0.0])
-    sm = VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
-                                config=config, imu=s.imu)
+    sm = smoother_at_truth(s, config)
     est, n_vars = [], []
     for f in s.frames[1:]:
         e = sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
@@ -84,9 +84,7 @@ def test_lag_in_keyframes(stream):
     cfg = SmootherConfig(pixel_sigma=0.5, lag=None, lag_keyframes=6, marginalize_slack=0.0)
     assert cfg.fixed_lag
     s = stream
-    R, p = s.pose([0.0])
-    sm = VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
-                                config=cfg, imu=s.imu)
+    sm = smoother_at_truth(s, cfg)
     for f in s.frames[1:int(0.6 * len(s.frames))]:
         sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
     assert sm.stats["resets"] == 0 and sm.stats["keyframes"] > 8
@@ -100,9 +98,7 @@ def test_batched_marginalisation_in_keyframes(stream):
     the 3 older than the lag leave in one update (back to 6) -- every third keyframe once the window is full."""
     cfg = SmootherConfig(pixel_sigma=0.5, lag=None, lag_keyframes=6, marginalize_slack=0.5)
     s = stream
-    R, p = s.pose([0.0])
-    sm = VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
-                                config=cfg, imu=s.imu)
+    sm = smoother_at_truth(s, cfg)
     sizes, left = [], []
     for f in s.frames[1:int(0.6 * len(s.frames))]:
         n_before = sm.stats["keyframes_marginalized"]

@@ -18,23 +18,18 @@ after the start, all 0.5 s apart, at 0.71-1.14 deg.
 import numpy as np
 import pytest
 
+from conftest import smoother_at_truth
+
 from visfm_gtsam.sim import ImuNoise, make_rig
 from visfm_gtsam.sim.stream import simulate_stream
 from visfm_gtsam.sim.trajectory import Sinusoids, Trajectory
 from visfm_gtsam.types import Frame
 from visfm_gtsam.vio.keyframes import DT_TOL, KeyframeConfig
-from visfm_gtsam.vio.smoother import SmootherConfig, VioSmoother
+from visfm_gtsam.vio.smoother import SmootherConfig
 
 FPS = 20.0
 PERIOD = 1.0 / FPS
 BAND = 0.15   # frames within +-15 % of the parallax threshold are not judged
-
-
-def _smoother(s, config):
-    """A smoother started at the true state at t = 0 with the stream's IMU (no observations yet)."""
-    R, p = s.pose([0.0])
-    return VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
-                                  config=config, imu=s.imu)
 
 
 def _feed(sm, frames):
@@ -141,7 +136,7 @@ def walking_stream():
 def test_pure_rotation_is_not_a_keyframe_before_max_dt(rotation_stream):
     s, cfg = rotation_stream, SmootherConfig()
     frames = s.frames[1:]
-    sm = _smoother(s, cfg)
+    sm = smoother_at_truth(s, cfg)
     flags = _feed(sm, frames)
     assert sm.stats["resets"] == 0
     rows = _oracle(s, cfg, frames, flags)
@@ -166,7 +161,7 @@ def test_pure_rotation_is_not_a_keyframe_before_max_dt(rotation_stream):
 def test_real_parallax_makes_keyframes_before_max_dt(sideways_stream):
     s, cfg = sideways_stream, SmootherConfig()
     frames = s.frames[1:]
-    sm = _smoother(s, cfg)
+    sm = smoother_at_truth(s, cfg)
     flags = _feed(sm, frames)
     assert sm.stats["resets"] == 0
     rows = _oracle(s, cfg, frames, flags)
@@ -187,7 +182,7 @@ def test_about_two_degrees_of_parallax_is_a_keyframe(sideways_stream, parallax_d
     1.92 and 3.13 deg at 0.35 and 0.5 s)."""
     s = sideways_stream
     cfg = SmootherConfig(keyframes=KeyframeConfig(parallax_deg=parallax_deg))
-    sm = _smoother(s, cfg)
+    sm = smoother_at_truth(s, cfg)
     f = s.frames
     assert _feed(sm, f[1:3]) == [False, True]
     later = [g for g in f[3:] if cfg.keyframes.min_dt + 1e-6 <= g.t - f[2].t < cfg.keyframes.max_dt]
@@ -202,7 +197,7 @@ def test_track_ratio_and_min_dt(rotation_stream):
     """Pure rotation (no parallax): a frame that keeps too few of the last keyframe's tracks is a keyframe,
     one that keeps enough is not, and neither rule acts before keyframes.min_dt."""
     s, cfg = rotation_stream, SmootherConfig()
-    sm = _smoother(s, cfg)
+    sm = smoother_at_truth(s, cfg)
     f = s.frames
     assert _feed(sm, f[1:3]) == [False, True]       # 0.05 s: too early; 0.1 s: the first keyframe (no tracks)
     ids0 = np.array(sorted(_cam0(f[2])))
@@ -227,7 +222,7 @@ def test_keyframe_count_and_spacing_on_a_walking_stream(walking_stream):
     s = walking_stream
     cfg = SmootherConfig(pixel_sigma=0.5)
     frames = s.frames[1:]
-    sm = _smoother(s, cfg)
+    sm = smoother_at_truth(s, cfg)
     flags = _feed(sm, frames)
     assert sm.stats["resets"] == 0 and sm.stats["keyframes"] == sum(flags)
     duration = frames[-1].t
@@ -251,7 +246,7 @@ def test_keyframe_thresholds_come_from_the_config(walking_stream):
     s = walking_stream
     cfg = SmootherConfig(pixel_sigma=0.5, keyframes=KeyframeConfig(max_dt=0.3))
     frames = s.frames[1:41]
-    sm = _smoother(s, cfg)
+    sm = smoother_at_truth(s, cfg)
     flags = _feed(sm, frames)
     _check_oracle(_oracle(s, cfg, frames, flags))
     gaps = _spacing(frames, flags)[1:]

@@ -3,6 +3,8 @@ a landmark seen for longer than the lag keeps the keyframes of its first factors
 
 import numpy as np
 import pytest
+
+from conftest import smoother_at_truth
 from gtsam.symbol_shorthand import L, X
 
 from visfm_gtsam import InputError
@@ -10,7 +12,7 @@ from visfm_gtsam.metrics import ate_rmse
 from visfm_gtsam.sim import ImuNoise
 from visfm_gtsam.sim.scene import make_rig
 from visfm_gtsam.sim.stream import simulate_stream
-from visfm_gtsam.vio.smoother import MONO_MAX_LAG_FACTOR, MULTI_CAMERA_MARGINALIZE_SLACK, SmootherConfig, VioSmoother
+from visfm_gtsam.vio.smoother import MONO_MAX_LAG_FACTOR, MULTI_CAMERA_MARGINALIZE_SLACK, SmootherConfig
 
 NOISE = ImuNoise(gyro_noise_density=1.7e-4, acc_noise_density=2e-3, gyro_random_walk=1.9e-5, acc_random_walk=3e-3,
                  gyro_bias=(0.01, -0.02, 0.015), acc_bias=(0.05, -0.08, 0.1))
@@ -30,9 +32,7 @@ def _run(s, config, watch=None):
 
     Each record: (time, oldest window keyframe's time, whether that keyframe holds a factor of a landmark whose
     newest factor is within the lag)."""
-    R, p = s.pose([0.0])
-    sm = VioSmoother.from_state(s.rig, 0.0, R[0], p[0], s.velocity([0.0])[0], np.zeros(3), np.zeros(3),
-                                config=config, imu=s.imu)
+    sm = smoother_at_truth(s, config)
     est, rec = [], []
     for f in s.frames[1:]:
         e = sm.add_frame(f.t, f.cam, f.point_id, f.xy, f.t_obs)
