@@ -51,7 +51,7 @@ from ._checks import finite_scalar
 from .errors import InputError
 
 __all__ = ["ImuNoiseModel", "EUROC_IMU_NOISE", "NOISE_SOURCES", "RestNoise", "measure_rest_noise", "floor_at_rest",
-           "REST_MIN_SCALE"]
+           "REST_MIN_SCALE", "sample_errors"]
 
 #: The values of :attr:`ImuNoiseModel.source`.
 NOISE_SOURCES = ("default", "calibration", "caller")
@@ -105,6 +105,15 @@ class ImuNoiseModel:
         return dataclasses.replace(self, source="caller", path=None,
                                    **{n: getattr(self, n) * factor for n in _DENSITIES})
 
+    def raised(self, scale: float) -> "ImuNoiseModel":
+        """Every density, random walk and the integration sigma times ``scale`` (covariances by its square),
+        source and path kept: the same sensor found noisier (at rest, :func:`floor_at_rest`; by a window,
+        :mod:`visfm_gtsam.graph.noise`)."""
+        scale = finite_scalar("scale", scale, positive=True)
+        if scale == 1.0:
+            return self
+        return dataclasses.replace(self, **{n: scale * getattr(self, n) for n in (*_DENSITIES, "integration_sigma")})
+
     def describe(self) -> str:
         """One line for summaries: the source and the four values."""
         where = f" ({self.path})" if self.path else ""
@@ -118,6 +127,25 @@ class ImuNoiseModel:
 
 #: EuRoC's ADIS16448 (``imu0/sensor.yaml`` of every EuRoC sequence): the default.
 EUROC_IMU_NOISE = ImuNoiseModel()
+
+
+def sample_errors(noise: ImuNoiseModel, n: int, rate: float, rng: np.random.Generator) -> tuple:
+    """One draw of ``noise``'s errors on ``n`` samples at ``rate`` Hz: (gyro white, acc white, gyro bias walk,
+    acc bias walk), each (n, 3) (rad/s, m/s^2).  White noise: std ``density * sqrt(rate)`` per sample; a walk
+    is zero at the first sample and moves by ``walk / sqrt(rate)`` per sample (zeros without a random walk).
+    Draw order: gyro white, acc white, gyro walk increments (only with a gyro random walk), acc walk
+    increments (only with an acc random walk), the first increment discarded."""
+    shape = (n, 3)
+    sq = np.sqrt(rate)
+    out = [rng.normal(0.0, noise.gyro_noise_density * sq, shape), rng.normal(0.0, noise.acc_noise_density * sq, shape)]
+    for walk in (noise.gyro_random_walk, noise.acc_random_walk):
+        w = np.zeros(shape)
+        if walk > 0:
+            steps = rng.normal(0.0, walk / sq, shape)
+            steps[0] = 0.0
+            w = np.cumsum(steps, axis=0)
+        out.append(w)
+    return tuple(out)
 
 
 #: a rest span's noise raises the model only above this factor (a 2 s span measures the densities at
@@ -228,5 +256,4 @@ def floor_at_rest(noise: ImuNoiseModel, rest: RestNoise | None, max_scale: float
     s = min(rest.scale_over(noise), float(max_scale))
     if not s > REST_MIN_SCALE:
         return noise
-    vals = {n: getattr(noise, n) * s for n in (*_DENSITIES, "integration_sigma")}
-    return dataclasses.replace(noise, **vals, rest_scale=float(s), rest_span=(rest.t_start, rest.t_end))
+    return dataclasses.replace(noise.raised(s), rest_scale=float(s), rest_span=(rest.t_start, rest.t_end))

@@ -116,7 +116,7 @@ import numpy as np
 
 from .._checks import check_bool, check_int, finite_scalar, float_array
 from ..errors import InputError
-from ..imu_noise import ImuNoiseModel
+from ..imu_noise import ImuNoiseModel, sample_errors
 from ..types import DEFAULT_FOCAL_PX, ClosedFormResult, ImuData, Observations, Window
 from .gates import QualityGates
 from .gyro_bias import GyroBiasEstimate, estimate_gyro_bias
@@ -253,20 +253,17 @@ def _fixed_set(window: Window, s_lo: float, s_hi: float) -> tuple[Window | None,
 
 def _perturbed_imu(imu: ImuData, noise: ImuNoiseModel, rng: np.random.Generator, t_lo: float,
                    t_hi: float) -> ImuData:
-    """``imu`` plus one draw of ``noise`` on its samples in [t_lo, t_hi]: white noise (density x sqrt(rate)
-    per sample) and a bias random walk starting at zero at t_lo."""
+    """``imu`` plus one draw of ``noise``'s errors (:func:`visfm_gtsam.imu_noise.sample_errors`: white noise
+    and a bias random walk, zero at the first sample) on its samples in [t_lo, t_hi]."""
     t = imu.t
     i0, i1 = int(t.searchsorted(t_lo, side="left")), int(t.searchsorted(t_hi, side="right"))
     i0, i1 = max(i0 - 1, 0), min(i1 + 1, t.shape[0])
-    n = i1 - i0
     dt = float(np.median(np.diff(t))) if t.shape[0] > 1 else 0.0
     gyro, acc = imu.gyro.copy(), imu.acc.copy()
-    if n > 0 and dt > 0:
-        sq = np.sqrt(dt)
-        for out, dens, walk in ((gyro, noise.gyro_noise_density, noise.gyro_random_walk),
-                                (acc, noise.acc_noise_density, noise.acc_random_walk)):
-            out[i0:i1] += dens / sq * rng.standard_normal((n, 3))
-            out[i0:i1] += np.cumsum(walk * sq * rng.standard_normal((n, 3)), axis=0)
+    if i1 > i0 and dt > 0:
+        g_white, a_white, g_walk, a_walk = sample_errors(noise, i1 - i0, 1.0 / dt, rng)
+        gyro[i0:i1] += g_white + g_walk
+        acc[i0:i1] += a_white + a_walk
     return ImuData(t, gyro, acc)
 
 
@@ -495,12 +492,11 @@ def estimate_time_offset(window: Window, *, search=(-0.05, 0.05), prior: float =
                 # the IMU's share: the first-order change of td under draws of the IMU's noise
                 gen = np.random.default_rng(0) if rng is None else rng
                 row = cov[0] @ J.T
-                w_x = w
-                imu_x = w_x.imu.slice(float(w_x.t0), float(w_x.t_end))
+                imu_w = w.imu.slice(float(w.t0), float(w.t_end))
                 d_td = np.empty(imu_draws)
                 for k in range(imu_draws):
-                    noisy = _perturbed_imu(imu_x, imu_noise, gen, float(w_x.t0), float(w_x.t_end))
-                    w_k = Window(noisy, w_x.rig, w_x.obs, w_x.t0, w_x.max_imu_gap)
+                    noisy = _perturbed_imu(imu_w, imu_noise, gen, float(w.t0), float(w.t_end))
+                    w_k = Window(noisy, w.rig, w.obs, w.t0, w.max_imu_gap)
                     n_solves += 1
                     _, r_k = solve_p2o_residuals(w_k, acc_bias=acc_bias, gravity=gamma, gyro_bias=x[1:],
                                                  gates=gates, backend=backend)

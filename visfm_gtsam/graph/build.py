@@ -43,7 +43,6 @@ Layout, in the vocabulary a GTSAM user expects (``gtsam.symbol_shorthand``):
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 import gtsam
@@ -179,10 +178,7 @@ def scaled_imu_noise(noise: ImuNoiseModel, scale: float) -> ImuNoiseModel:
     """``noise`` with every density, random walk and the integration sigma times ``scale``
     (covariances by its square); the source stays the same (the window's estimate of how far
     the stated noise is off, ``graph/noise.py``)."""
-    if scale == 1.0:
-        return noise
-    return dataclasses.replace(noise, **{f: scale * getattr(noise, f) for f in (
-        "gyro_noise_density", "acc_noise_density", "gyro_random_walk", "acc_random_walk", "integration_sigma")})
+    return noise.raised(scale)
 
 
 def make_preintegration_params(noise: ImuNoiseModel, gravity: float) -> gtsam.PreintegrationCombinedParams:

@@ -24,7 +24,7 @@ import numpy as np
 
 from .._checks import describe, float_array
 from ..errors import InputError
-from ..imu_noise import ImuNoiseModel
+from ..imu_noise import ImuNoiseModel, sample_errors
 from ..types import Camera, ImuData, Observations, Rig, Window, observations_from_pixels
 from .trajectory import Trajectory
 
@@ -116,24 +116,12 @@ def sample_imu(traj: Trajectory, t_start: float, t_end: float, rate: float = 800
     if not noise.zero:
         if rng is None:
             raise InputError("rng", "a numpy Generator for a noisy IMU", "None")
-        sq = np.sqrt(rate)
-        gyro_white = rng.normal(0.0, noise.gyro_noise_density * sq, shape)
-        acc_white = rng.normal(0.0, noise.acc_noise_density * sq, shape)
-        if noise.gyro_random_walk > 0:
-            gyro_bias = gyro_bias + _walk(rng, noise.gyro_random_walk / sq, shape)
-        if noise.acc_random_walk > 0:
-            acc_bias = acc_bias + _walk(rng, noise.acc_random_walk / sq, shape)
+        gyro_white, acc_white, gyro_walk, acc_walk = sample_errors(noise, t.shape[0], rate, rng)
+        gyro_bias, acc_bias = gyro_bias + gyro_walk, acc_bias + acc_walk
     imu = ImuData(t, traj.omega_body(t) + gyro_bias + gyro_white, traj.specific_force(t) + acc_bias + acc_white)
     if return_biases:
         return imu, np.array(gyro_bias), np.array(acc_bias)
     return imu
-
-
-def _walk(rng: np.random.Generator, step_std: float, shape) -> np.ndarray:
-    """A Gaussian random walk (shape) with increments of std ``step_std``, zero at the first sample."""
-    steps = rng.normal(0.0, step_std, shape)
-    steps[0] = 0.0
-    return np.cumsum(steps, axis=0)
 
 
 def _R_body_cam_forward() -> np.ndarray:
