@@ -175,9 +175,9 @@ def test_smoother_reset_path_after_an_indeterminate_update(monkeypatch):
     real_triangulate = landmarks.triangulate_midpoint
 
     def accept_the_degenerate_track(T_wc, xy, focal, config):
-        centers = np.array([T.translation() for T in T_wc])
+        centers = np.asarray(T_wc)[:, :3, 3]   # (n, 4, 4) world <- camera
         if np.abs(centers - centers[0]).max() == 0.0:  # every view from one centre: the twin cameras of one frame
-            return np.asarray(T_wc[0].transformFrom(np.array([xy[0][0], xy[0][1], 1.0]) * 5.0))
+            return T_wc[0][:3, :3] @ (np.array([xy[0][0], xy[0][1], 1.0]) * 5.0) + centers[0]
         return real_triangulate(T_wc, xy, focal, config)
 
     injected = False

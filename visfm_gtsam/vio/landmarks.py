@@ -105,36 +105,40 @@ def reprojects_within(T_wc: gtsam.Pose3, pt, xy, tol: float) -> bool:
     return bool(np.hypot(pc[0] / pc[2] - xy[0], pc[1] / pc[2] - xy[1]) <= tol)
 
 
-def triangulate_midpoint(T_wc: list, xy: list, focal: list, config) -> np.ndarray | None:
+def triangulate_midpoint(T_wc, xy, focal, config) -> np.ndarray | None:
     """Midpoint triangulation with the admission checks of the module docstring (step 3).
 
-    T_wc: camera poses in the world (Pose3) per observation; xy: normalized observations (2,);
-    focal: focal length per observation, px (reprojection errors in pixels); config: the smoother's
-    config (its ``lm_*`` fields).  Returns the world point (3,) or None when a check refuses it.
+    T_wc: camera poses in the world per observation, a list of Pose3 or an (n, 4, 4) array of their
+    matrices; xy: normalized observations (n, 2); focal: focal length per observation, px (reprojection
+    errors in pixels); config: the smoother's config (its ``lm_*`` fields).  Returns the world point (3,)
+    or None when a check refuses it.
     """
     c = config
-    M = np.array([T.matrix() for T in T_wc])                      # (n, 4, 4) world <- camera
+    M = T_wc if isinstance(T_wc, np.ndarray) else np.array([T.matrix() for T in T_wc])  # world <- camera
     R, centers = M[:, :3, :3], M[:, :3, 3]
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-    d = np.einsum("nij,nj->ni", R, np.column_stack([xy, np.ones(xy.shape[0])]))
-    rays = d / np.linalg.norm(d, axis=1, keepdims=True)
-    if np.linalg.norm(centers - centers[0], axis=1).max() < c.lm_min_baseline:
+    d = R[:, :, 0] * xy[:, :1] + R[:, :, 1] * xy[:, 1:] + R[:, :, 2]     # R [x, y, 1]
+    rays = d / np.sqrt(np.einsum("ni,ni->n", d, d))[:, None]
+    dc = centers - centers[0]
+    if np.einsum("ni,ni->n", dc, dc).max() < c.lm_min_baseline ** 2:
         return None
     mean = rays.sum(axis=0)
-    mean /= np.linalg.norm(mean)
-    par = 2.0 * np.degrees(np.arccos(np.clip(rays @ mean, -1, 1)).max())
+    mean /= np.sqrt(mean @ mean)
+    par = 2.0 * np.degrees(np.arccos(min(max((rays @ mean).min(), -1.0), 1.0)))
     if par < c.lm_min_parallax_deg:
         return None
-    P = np.eye(3)[None] - rays[:, :, None] * rays[:, None, :]
-    A = P.sum(axis=0)
+    # sum of the projectors I - r r^T and their products with the centres
+    A = rays.shape[0] * np.eye(3) - rays.T @ rays
+    rhs = centers.sum(axis=0) - rays.T @ np.einsum("ni,ni->n", rays, centers)
     ev = np.linalg.eigvalsh(A)  # A is symmetric positive semi-definite: its condition number is max / min
     if not ev[0] > 0 or ev[-1] / ev[0] > c.lm_max_cond:
         return None
-    pt = np.linalg.solve(A, np.einsum("nij,nj->i", P, centers))
+    pt = np.linalg.solve(A, rhs)
     pc = np.einsum("nji,nj->ni", R, pt[None, :] - centers)        # the point in each camera
-    if not np.all((pc[:, 2] >= c.lm_min_depth) & (pc[:, 2] <= c.lm_max_depth)):
+    z = pc[:, 2]
+    if not np.all((z >= c.lm_min_depth) & (z <= c.lm_max_depth)):
         return None
-    err = np.hypot(pc[:, 0] / pc[:, 2] - xy[:, 0], pc[:, 1] / pc[:, 2] - xy[:, 1]) * np.asarray(focal, dtype=float)
+    err = np.hypot(pc[:, 0] / z - xy[:, 0], pc[:, 1] / z - xy[:, 1]) * np.asarray(focal, dtype=float)
     if np.any(err > c.lm_max_reproj_px):
         return None
     return pt
@@ -194,17 +198,43 @@ class Landmarks:
         """
         c = self.config
         out = Admission()
-        poses = {k: pose_k}
-        for n in range(pid.shape[0]):
+        tracks = self.tracks
+        mats: dict = {}     # id(body_P_sensor) -> its matrix (the objects are alive during the call)
+        poses = {k: pose_k.matrix()}
+
+        def sensor_matrix(sp):
+            m = mats.get(id(sp))
+            if m is None:
+                m = mats[id(sp)] = sp.matrix()
+            return m
+
+        # observations of landmarks already in the graph: gated in one batch against the current estimate
+        n_obs = pid.shape[0]
+        passed = np.zeros(n_obs, bool)
+        gi = [n for n in range(n_obs) if (tr := tracks.get(int(pid[n]))) is not None and tr.in_graph]
+        if gi:
+            pts = np.array([point_of(int(pid[n])) for n in gi], dtype=float).reshape(-1, 3)
+            T = poses[k] @ np.array([sensor_matrix(sensor[n]) for n in gi])        # world <- camera
+            pc = np.einsum("nji,nj->ni", T[:, :3, :3], pts - T[:, :3, 3])
+            tol = c.outlier_px / np.array([self._focal[int(cam[n])] for n in gi])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                err = np.hypot(pc[:, 0] / pc[:, 2] - xy[gi, 0], pc[:, 1] / pc[:, 2] - xy[gi, 1])
+            passed[gi] = (pc[:, 2] > 0) & (err <= tol)
+            gated = set(gi)
+        else:
+            gated = set()
+        for n in range(n_obs):
             p = int(pid[n])
             ci = int(cam[n])
-            tr = self.tracks.get(p)
+            tr = tracks.get(p)
             if tr is None:
-                tr = self.tracks[p] = Track()
+                tr = tracks[p] = Track()
             if tr.in_graph:
-                # gate gross outliers against the current estimate
-                pt = out.new_points[p] if p in out.new_points else point_of(p)
-                if not reprojects_within(pose_k.compose(sensor[n]), pt, xy[n], c.outlier_px / self._focal[ci]):
+                # gate gross outliers against the current estimate (batched above; a landmark admitted at this
+                # keyframe is gated here against its new point)
+                ok = passed[n] if n in gated else reprojects_within(
+                    pose_k.compose(sensor[n]), out.new_points[p], xy[n], c.outlier_px / self._focal[ci])
+                if not ok:
                     out.rejected += 1
                     continue
                 out.factors.append((xy[n], ci, k, p, sensor[n]))
@@ -220,9 +250,9 @@ class Landmarks:
                 continue
             for o in tr.obs:
                 if o.k not in poses:
-                    poses[o.k] = pose_of(o.k)
-            pt = triangulate_midpoint([poses[o.k].compose(o.sensor) for o in tr.obs], [o.xy for o in tr.obs],
-                                      [self._focal[o.cam] for o in tr.obs], c)
+                    poses[o.k] = pose_of(o.k).matrix()
+            T_wc = np.array([poses[o.k] @ sensor_matrix(o.sensor) for o in tr.obs])
+            pt = triangulate_midpoint(T_wc, [o.xy for o in tr.obs], [self._focal[o.cam] for o in tr.obs], c)
             if pt is None:
                 continue
             out.new_points[p] = pt
