@@ -30,7 +30,7 @@ import yaml
 
 from .errors import ConfigError
 
-__all__ = ["from_mapping", "to_mapping", "dump_yaml", "load_yaml", "apply_overrides", "load_config",
+__all__ = ["from_mapping", "to_mapping", "dump_yaml", "load_yaml", "apply_overrides", "load_config", "load_section",
            "field_types"]
 
 
@@ -259,3 +259,19 @@ def load_config(cls, path: str | Path | None = None, overrides: Sequence[str] = 
     if path is not None:
         cfg = from_mapping(cls, load_yaml(path), base=cfg)
     return apply_overrides(cfg, overrides)
+
+
+def load_section(cls, name: str, path: str | Path | None = None, overrides: Sequence[str] = ()):
+    """Section ``name`` (dataclass ``cls``) of a configuration tree read as :func:`load_config` reads the
+    whole tree -- the file's ``name`` mapping, then the ``name.key=value`` overrides -- with the same
+    values and the same errors for that section; the other sections are not looked at (their mistakes
+    are the whole tree's loader's to report)."""
+    cfg = cls()
+    if path is not None:
+        cfg = from_mapping(cls, load_yaml(path).get(name), base=cfg, where=name)
+    for text in overrides or ():
+        keys, raw = _parse_override(text)
+        if keys[0] == name and len(keys) > 1:
+            cfg = _set_path(cfg, keys[1:], raw, ".".join(keys))
+    return cfg
+

@@ -150,14 +150,15 @@ class FrameStream:
     before the iteration (the caller can do other work while the front end opens the source and
     tracks its first frames); iterating starts it otherwise.
 
-    spec: what the child opens -- ("euroc", mav0 folder, camera names, t0_ns, timeshift s, calib,
-    imu_calib, options) or ("rosbag", path, calib, imu_calib, options), options a dict of
-    load_recording's max_imu_gap, cameras and strict; rig, imu: the recording's; n_frames: the
-    number of image frames (for progress bars), or None.
+    spec: the image source the caller opened, handed to the child as it is (no second reading of
+    the IMU, calibration or bag index there) -- ("euroc", :class:`~visfm_gtsam.io.images.EurocImages`,
+    timeshift s, options) or ("rosbag", :class:`~visfm_gtsam.io.rosbag.RosbagRecording`, options),
+    options a dict of load_recording's max_imu_gap, cameras and strict; rig, imu: the recording's
+    (the front end's too); n_frames: the number of image frames (for progress bars), or None.
     """
 
     def __init__(self, spec: tuple, rig: Rig, imu: ImuData, frontend=None, n_frames: int | None = None,
-                 queue_frames: int = 32):
+                 queue_frames: int = 256):
         self.spec = spec
         self.rig = rig
         self.imu = imu
@@ -183,9 +184,20 @@ class FrameStream:
         if self._child is None:
             ctx = mp.get_context("spawn")
             q = ctx.Queue(maxsize=self.queue_frames)
-            proc = ctx.Process(target=_stream_child, args=(self.spec, self.frontend, q), daemon=True)
+            proc = ctx.Process(target=_stream_child, args=(self.spec, self.rig, self.imu, self.frontend, q),
+                               daemon=True)
             proc.start()
             self._child = (proc, q)
+
+    def close(self) -> None:
+        """Stop the front-end process if it is running (a stream started but not iterated, e.g. when the
+        caller fails before consuming it); the stream cannot be iterated afterwards."""
+        self._used = True
+        if self._child is not None:
+            proc, _ = self._child
+            if proc.is_alive():
+                proc.terminate()
+            proc.join(timeout=5.0)
 
     def __iter__(self):
         from .types import Frame
@@ -254,7 +266,7 @@ def _prefetch(items, depth: int = 3):
         yield x
 
 
-def _stream_child(spec, frontend, q) -> None:
+def _stream_child(spec, rig, imu, frontend, q) -> None:
     """Child process of :class:`FrameStream`: open the source, run the front end, send frames.
 
     OpenCV runs single-threaded here: the other core belongs to the consumer (the smoother), and
@@ -270,26 +282,15 @@ def _stream_child(spec, frontend, q) -> None:
         cv2.setNumThreads(1)
         silence_opencv_log()
         if spec[0] == "euroc":
-            _, mav0, names, t0_ns, shift, calib, imu_calib, opt = spec
-            from .io.euroc import read_euroc
-            from .io.images import EurocImages
-
+            _, src, shift, opt = spec
             skips = _Skips(opt["strict"])
-            d = read_euroc(mav0, max_imu_gap=opt["max_imu_gap"], cameras=opt["cameras"])
-            kal, _ = _read_calib(calib, imu_calib)
-            rig = d.rig if kal is None else _subset(kal, opt["cameras"]).rig
-            src = EurocImages(mav0, cameras=names, t0_ns=t0_ns)
             it = _prefetch((t + shift, imgs) for t, imgs in src.frames(on_damaged=skips.callback))
-            imu, n = d.imu, len(src)
+            n = len(src)
         else:
-            _, path, calib, imu_calib, opt = spec
-            from .io.rosbag import open_rosbag
-
+            _, bag, opt = spec
             skips = _Skips(opt["strict"])
-            kal, kimu = _read_calib(calib, imu_calib)
-            bag = open_rosbag(path, _subset(kal, opt["cameras"]), imu_calib=kimu, max_imu_gap=opt["max_imu_gap"])
             frames = bag.iter_frames(uint16_bits=_uint16_bits(frontend), on_damaged=skips.callback)
-            rig, imu, it, n = bag.rig, bag.imu, _prefetch(frames), len(bag.frame_times)
+            it, n = _prefetch(frames), len(bag.frame_times)
 
         def send(f):
             q.put(("frame", (f.t, np.asarray(f.cam), np.asarray(f.point_id), np.asarray(f.xy), np.asarray(f.t_obs))))
@@ -404,10 +405,9 @@ def load_recording(path=None, *, tracks: str = "auto", calib=None, imu_calib=Non
         if tracks == "groundtruth":
             raise InputError("tracks", "'auto' or 'frontend' for a ROS bag (a bag has no ground truth to "
                              "synthesise tracks from)", repr(tracks))
-        return _rosbag(p, cams, frontend, progress, stream, calib, imu_calib, sel, opt)
+        return _rosbag(p, cams, frontend, progress, stream, sel, opt)
     if p.is_dir():
-        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, calib, imu_calib, sel,
-                      opt)
+        return _euroc(p, tracks, cams, frontend, euroc_pixel_sigma, seed, progress, stream, sel, opt)
     if cameras is not None:
         raise InputError("cameras", "None for an EqVIO CSV (its tracks name their cameras)", repr(cameras))
     if tracks != "auto" or cams[0] is not None:
@@ -534,7 +534,7 @@ def _select(times: np.ndarray, sel, where: str) -> np.ndarray:
     return idx
 
 
-def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib, sel=(None, None), opt=None) -> Recording:
+def _rosbag(p: Path, cams, frontend, progress, stream, sel=(None, None), opt=None) -> Recording:
     from .io.rosbag import open_rosbag
 
     opt = opt or {"strict": False, "max_imu_gap": None, "cameras": None}
@@ -544,7 +544,7 @@ def _rosbag(p: Path, cams, frontend, progress, stream, calib, imu_calib, sel=(No
                          "timeshift)", "none given")
     bag = open_rosbag(p, _subset(kal, opt["cameras"]), imu_calib=kimu, max_imu_gap=opt["max_imu_gap"])
     if stream:
-        fs = FrameStream(("rosbag", p, calib, imu_calib, opt), bag.rig, bag.imu, frontend, len(bag.frame_times))
+        fs = FrameStream(("rosbag", bag, opt), bag.rig, bag.imu, frontend, len(bag.frame_times))
         return Recording(name=p.name, imu=bag.imu, rig=bag.rig, frames=fs, t0_abs=float(bag.t0_abs), truth=None,
                          source="rosbag", path=p, tracks="frontend", imu_noise=bag.imu_noise,
                          time_offset=float(bag.timeshift[0]), skipped=fs.skipped, blackouts=fs.blackouts)
@@ -572,8 +572,8 @@ def _has_images(mav0: Path, camera: str | None = None) -> bool:
     return any((c / "data").is_dir() and any((c / "data").iterdir()) for c in folders)
 
 
-def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress, stream=False, calib=None,
-           imu_calib=None, sel=(None, None), opt=None) -> Recording:
+def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progress, stream=False,
+           sel=(None, None), opt=None) -> Recording:
     from .io.euroc import check_time_base, read_euroc, resolve_mav0
 
     opt = opt or {"strict": False, "max_imu_gap": None, "cameras": None}
@@ -619,8 +619,7 @@ def _euroc(p: Path, tracks: str, cams, frontend, sigma: float, seed: int, progre
     src = EurocImages(mav0, cameras=names, t0_ns=d.t0_ns)
     shift = 0.0 if kal is None else float(kal.timeshift[0])
     if stream:
-        fs = FrameStream(("euroc", mav0, names, d.t0_ns, shift, calib, imu_calib, opt), rig, d.imu, frontend,
-                         len(src))
+        fs = FrameStream(("euroc", src, shift, opt), rig, d.imu, frontend, len(src))
         return Recording(name=p.name, imu=d.imu, rig=rig, frames=fs, t0_abs=float(d.t0_abs), truth=d.ground_truth,
                          source="euroc", path=p, tracks="frontend", images=src, imu_noise=noise,
                          time_offset=shift, skipped=fs.skipped, blackouts=fs.blackouts)

@@ -95,6 +95,71 @@ def test_vio_config_preset_equals_defaults_and_overrides(tmp_path):
         load_vio_config(None, ["smoother.pixel_sgima=1"])
 
 
+def test_frontend_section_reads_as_the_whole_tree(tmp_path):
+    """``visfm vio`` reads the frontend section first (its process starts before the rest of the tree loads): the
+    same values as the whole tree's loader, the same error for a mistake in that section, and the other sections'
+    mistakes left to the whole tree."""
+    from visfm_gtsam import ConfigError
+    from visfm_gtsam.config import load_section
+    from visfm_gtsam.frontend import FrontendConfig
+    from visfm_gtsam.vio.config import load_vio_config
+
+    preset = tmp_path / "p.yaml"
+    preset.write_text("frontend:\n  max_tracks: 150\n  klt_window: 11\nsmoother:\n  pixel_sigma: 0.7\n")
+    sets = ["frontend.fast_threshold=30", "init.window_frames=12", "frontend.max_tracks=120"]
+    fe = load_section(FrontendConfig, "frontend", preset, sets)
+    assert fe == load_vio_config(preset, sets).frontend
+    assert (fe.max_tracks, fe.klt_window, fe.fast_threshold) == (120, 11, 30)
+    assert load_section(FrontendConfig, "frontend", None, ()) == FrontendConfig()
+    for bad in (["frontend.klt_windw=11"], ["frontend.klt_window=12"]):
+        with pytest.raises(ConfigError) as whole:
+            load_vio_config(None, bad)
+        with pytest.raises(Exception) as part:
+            load_section(FrontendConfig, "frontend", None, bad)
+        assert str(part.value) == str(whole.value)
+    preset.write_text("frontend:\n  max_trakcs: 150\n")
+    with pytest.raises(ConfigError) as whole:
+        load_vio_config(preset)
+    with pytest.raises(ConfigError) as part:
+        load_section(FrontendConfig, "frontend", preset)
+    assert str(part.value) == str(whole.value) and "max_trakcs" in str(part.value)
+    assert load_section(FrontendConfig, "frontend", None, ["smoother.pixel_sgima=1"]) == FrontendConfig()
+
+
+def test_vio_reaches_its_front_end_without_the_smoother_modules():
+    """What ``visfm vio`` runs before it starts the front-end process -- its parser, the frontend section, the
+    recording's loader -- imports neither gtsam nor scipy (~0.4 s: they load while the front end starts); the full
+    parser (``visfm --help``) does."""
+    code = ("import sys\n"
+            "from visfm_gtsam.cli.main import build_parser\n"
+            "from visfm_gtsam.config import load_section\n"
+            "from visfm_gtsam.frontend.config import FrontendConfig\n"
+            "from visfm_gtsam.recording import load_recording\n"
+            "build_parser('vio').parse_args(['vio', 'x', '--set', 'frontend.max_tracks=150'])\n"
+            "load_section(FrontendConfig, 'frontend', None, ['frontend.max_tracks=150'])\n"
+            "print(sorted(m for m in ('gtsam', 'scipy') if m in sys.modules))\n"
+            "build_parser()\n"
+            "print(sorted(m for m in ('gtsam', 'scipy') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split("\n")
+    assert out[:2] == ["[]", "['gtsam', 'scipy']"]
+
+
+def test_vio_bad_config_on_images_stops_the_front_end_process(tmp_path):
+    """A mistake outside the frontend section is found after the front-end process has started (``visfm vio`` on
+    images starts it first): the error is raised and the process is gone."""
+    import multiprocessing
+
+    from visfm_gtsam import ConfigError
+    from visfm_gtsam.cli.vio import run_vio_command
+    from visfm_gtsam.sim.rendered import euroc_like_rig, render_sequence
+
+    folder = render_sequence(tmp_path / "seq", duration=1.0, rig=euroc_like_rig(scale=0.5, stereo=False), tracks=False)
+    with pytest.raises(ConfigError, match="pixel_sgima"):
+        run_vio_command(folder, out=tmp_path / "t.txt", overrides=["smoother.pixel_sgima=1"], plots=False,
+                        progress=False, print_fn=lambda *a: None)
+    assert multiprocessing.active_children() == []
+
+
 def test_vio_bad_override_is_exit_2(capsys):
     assert main(["vio", "--set", "smoother.keyframes.max_dt=-1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -24,8 +24,7 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"visfm: error: {' '.join(message.split())} (see '{self.prog} --help')\n")
 
 
-def _add_demo(sub):
-    p = sub.add_parser("demo", help="vio on the embedded real data (EuRoC V1_01, 30 s) with default settings")
+def _args_demo(p):
     p.add_argument("--out", default="visfm_demo", help="output folder (default ./visfm_demo)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -92,10 +91,9 @@ def _add_rerun(p):
                    help="log the images and their tracks every N-th frame (default 4)")
 
 
-def _add_init(sub):
+def _args_init(p):
     from .init import InitDefaults
     d = InitDefaults()
-    p = sub.add_parser("init", help="initialise on the window that starts at --t0 (closed form + gates + LM)")
     p.add_argument("data", nargs="?", default=None, help=_DATA_HELP)
     p.add_argument("--t0", type=float, required=True, help="window start, s from the start of the data")
     p.add_argument("--frames", type=int, default=None,
@@ -152,8 +150,7 @@ def _run_init(args) -> int:
     return 0
 
 
-def _add_vio(sub):
-    p = sub.add_parser("vio", help="initialise and run iSAM2 VIO to the end of the data")
+def _args_vio(p):
     p.add_argument("data", nargs="?", default=None, help=_DATA_HELP)
     _add_config(p)
     p.add_argument("--out", default="traj.txt", help="TUM trajectory file; a .csv, PNGs and the resolved "
@@ -173,8 +170,7 @@ def _run_vio(args) -> int:
                            **_source_options(args))
 
 
-def _add_track(sub):
-    p = sub.add_parser("track", help="run the image front end alone and write the tracks (a CSV init/vio read)")
+def _args_track(p):
     p.add_argument("data", help="EuRoC ASL folder with images, or a ROS bag (with --calib)")
     p.add_argument("--out", default="tracks.csv", help="tracks CSV (.csv or .csv.gz); an overlay PNG goes next to it")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -190,8 +186,7 @@ def _run_track(args) -> int:
                              config=cfg, progress=not args.quiet, **_source_options(args))
 
 
-def _add_experiment(sub):
-    p = sub.add_parser("experiment", help="run a paper experiment (see --list)")
+def _args_experiment(p):
     try:
         from . import experiment as exp_cli
     except ImportError:  # pragma: no cover - the experiments package is optional at import time
@@ -201,9 +196,7 @@ def _add_experiment(sub):
     p.set_defaults(func=exp_cli.run)
 
 
-def _add_warmup(sub):
-    p = sub.add_parser("warmup", help="compile the p2o kernels (numba) into numba's cache, once after installing; "
-                                      "later processes use the compiled path")
+def _args_warmup(p):
     p.add_argument("--json", action="store_true", help="print one JSON object on the last line")
     p.set_defaults(func=_run_warmup)
 
@@ -231,21 +224,35 @@ def _fail(msg: str) -> int:
     return 2
 
 
-def build_parser() -> argparse.ArgumentParser:
+#: subcommand -> (one-line help, the function adding its arguments)
+COMMANDS = {
+    "demo": ("vio on the embedded real data (EuRoC V1_01, 30 s) with default settings", _args_demo),
+    "init": ("initialise on the window that starts at --t0 (closed form + gates + LM)", _args_init),
+    "vio": ("initialise and run iSAM2 VIO to the end of the data", _args_vio),
+    "track": ("run the image front end alone and write the tracks (a CSV init/vio read)", _args_track),
+    "experiment": ("run a paper experiment (see --list)", _args_experiment),
+    "warmup": ("compile the p2o kernels (numba) into numba's cache, once after installing; later processes use "
+               "the compiled path", _args_warmup),
+}
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``visfm`` parser.  command: build only that subcommand's arguments (the others are listed with
+    their help line but take none) -- what :func:`main` does for the subcommand it runs, so that a run does
+    not import the modules another subcommand's defaults come from; None: every subcommand in full."""
     parser = _Parser(prog="visfm", description="closed-form visual-inertial initialisation")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    _add_demo(sub)
-    _add_init(sub)
-    _add_vio(sub)
-    _add_track(sub)
-    _add_experiment(sub)
-    _add_warmup(sub)
+    for name, (text, add_args) in COMMANDS.items():
+        p = sub.add_parser(name, help=text)
+        if command is None or name == command:
+            add_args(p)
     return parser
 
 
 def main(argv=None) -> int:
     """Run ``visfm`` with ``argv`` (default: sys.argv[1:]); returns the exit code (0, 1 or 2)."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a refused argument vector (2, one line already printed)

@@ -47,59 +47,73 @@ def run_vio_command(data, *, out="traj.txt", config_file=None, overrides=(), plo
     <reason>`` in the TUM files, a line of the summary), and the error is raised after it.
     rerun: a .rrd file to record the run into, "" to open a viewer, None for none; rerun_every: log the
     images and tracks every this many frames (:mod:`visfm_gtsam.viewer`)."""
+    from ..config import load_section
+    from ..frontend.config import FrontendConfig
     from ..recording import load_recording
-    from ..vio.config import load_vio_config
-    from ..vio.pipeline import run_vio
-    from .report import recording_warnings, summary_lines, write_run
 
-    cfg = load_vio_config(config_file, overrides)
     out = output_path(out)
     if rerun is not None:
         from ..viewer import ViewerConfig, require_rerun
 
         require_rerun(spawn=not rerun)
         viewer_cfg = ViewerConfig(image_every=rerun_every)
-    # images: the front end runs in its own process while the frames are consumed (one progress bar below)
-    rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True,
-                         frontend=cfg.frontend, strict=strict, max_imu_gap=max_imu_gap,
-                         cameras=cameras) if recording is None else recording
+    # images: the front end runs in its own process while the frames are consumed (one progress bar below).
+    # It starts first, with the tree's frontend section; the rest of the tree and the smoother's modules
+    # (gtsam, scipy: ~0.4 s) load while it opens the source and tracks the first frames.
+    if recording is None:
+        frontend = load_section(FrontendConfig, "frontend", config_file, overrides)
+        rec = load_recording(data, tracks=tracks, calib=calib, imu_calib=imu_calib, stream=True,
+                             frontend=frontend, strict=strict, max_imu_gap=max_imu_gap, cameras=cameras)
+    else:
+        rec = recording
     start = getattr(rec.frames, "start", None)
-    if start is not None:  # the front end opens the source and tracks its first frames meanwhile
-        start()
-    if plots:
-        import threading
-
-        threading.Thread(target=_import_plotting, name="visfm-import-matplotlib", daemon=True).start()
-    cfg = cfg.resolved(rec.imu_noise, imu=rec.imu)
     if start is not None:
-        _load_kernels()
-    bar = None
-    if progress:
-        from tqdm import tqdm
+        start()
+    try:  # a failure before the frames are consumed stops the front-end process
+        from ..vio.config import load_vio_config
+        from ..vio.pipeline import run_vio
+        from .report import recording_warnings, summary_lines, write_run
 
-        def bar(it):
-            return tqdm(it, total=len(rec.frames), unit="frame", file=sys.stderr, leave=False,
-                        desc=f"vio {rec.name}")
-    stop: dict = {}
+        cfg = load_vio_config(config_file, overrides)
+        if plots:
+            import threading
 
-    def frames():
+            threading.Thread(target=_import_plotting, name="visfm-import-matplotlib", daemon=True).start()
+        cfg = cfg.resolved(rec.imu_noise, imu=rec.imu)
+        if start is not None:
+            _load_kernels()
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            def bar(it):
+                return tqdm(it, total=len(rec.frames), unit="frame", file=sys.stderr, leave=False,
+                            desc=f"vio {rec.name}")
+        stop: dict = {}
+
+        def frames():
+            try:
+                for f in rec.frames:
+                    stop["t"] = f.t
+                    yield f
+            except VisfmError as exc:  # the run ends here; its estimates are written, then the error is raised
+                stop["error"] = exc
+
+        logger = None
+        if rerun is not None:
+            from ..viewer import RunLogger
+
+            logger = RunLogger.for_recording(rec, rerun or None, spawn=not rerun, config=viewer_cfg)
         try:
-            for f in rec.frames:
-                stop["t"] = f.t
-                yield f
-        except VisfmError as exc:  # the run ends here; its estimates are written, then the error is raised
-            stop["error"] = exc
-
-    logger = None
-    if rerun is not None:
-        from ..viewer import RunLogger
-
-        logger = RunLogger.for_recording(rec, rerun or None, spawn=not rerun, config=viewer_cfg)
-    try:
-        run = run_vio(rec.imu, rec.rig, frames(), cfg, progress=bar, prior_offset=rec.time_offset, observer=logger)
-    finally:
-        if logger is not None:
-            logger.close()
+            run = run_vio(rec.imu, rec.rig, frames(), cfg, progress=bar, prior_offset=rec.time_offset,
+                          observer=logger)
+        finally:
+            if logger is not None:
+                logger.close()
+    except BaseException:
+        if start is not None:
+            rec.frames.close()
+        raise
     partial = None
     if "error" in stop:
         partial = f"stopped at t = {stop.get('t', 0.0):.3f} s: {stop['error']}"
