@@ -64,15 +64,16 @@ def to_pixels_xy(rays: np.ndarray) -> np.ndarray:
     return xy
 
 
-def rotate_pixels(camera: Camera, uv: np.ndarray, c1_R_c0: np.ndarray) -> np.ndarray:
+def rotate_pixels(camera: Camera, uv: np.ndarray, c1_R_c0: np.ndarray, xy: np.ndarray | None = None) -> np.ndarray:
     """Pixels (n, 2) of ``camera`` moved by the camera rotation ``c1_R_c0``.
 
     Undistort, rotate the ray (infinite homography K R K^-1 in normalized
     coordinates), re-distort.  Rays that leave the front half-space are NaN.
+    xy: the pixels' undistorted coordinates (n, 2) when the caller has them (not undistorted again).
     """
     if uv.shape[0] == 0:
         return uv.copy()
-    rays = homogeneous(undistort_pixels(camera, uv)) @ c1_R_c0.T
+    rays = homogeneous(undistort_pixels(camera, uv) if xy is None else xy) @ c1_R_c0.T
     xy = to_pixels_xy(rays)
     good = np.all(np.isfinite(xy), axis=1)
     out = np.full_like(uv, np.nan, dtype=np.float64)

@@ -59,17 +59,19 @@ def _depths(xy0, xyc, c_R_0, c_p_0) -> tuple[np.ndarray, np.ndarray]:
 
 
 def stereo_match(img0, imgc, uv0: np.ndarray, seed: np.ndarray, cam0: Camera, camc: Camera,
-                 config: FrontendConfig) -> tuple[np.ndarray, np.ndarray]:
+                 config: FrontendConfig, xy0: np.ndarray | None = None, with_xy: bool = False) -> tuple:
     """Match camera-0 pixels uv0 (n, 2) into camera c.
 
     img0/imgc: uint8 images; seed (n, 2): previous camera-c pixels (NaN:
-    none).  Returns (uvc (n, 2), ok (n,)).
+    none); xy0: uv0 undistorted (n, 2) when the caller has it.  Returns (uvc (n, 2), ok (n,)), and with
+    ``with_xy`` also xyc (n, 2): the accepted pixels undistorted (NaN elsewhere).
     """
     n = uv0.shape[0]
     if n == 0:
-        return np.zeros((0, 2)), np.zeros(0, bool)
+        return (np.zeros((0, 2)), np.zeros(0, bool)) + ((np.zeros((0, 2)),) if with_xy else ())
     c_R_0, c_p_0 = relative_pose(cam0, camc)
-    xy0 = undistort_pixels(cam0, uv0)
+    if xy0 is None:
+        xy0 = undistort_pixels(cam0, uv0)
     guess = seed.copy()
     need = ~np.all(np.isfinite(guess), axis=1)
     if np.any(need):
@@ -82,9 +84,10 @@ def stereo_match(img0, imgc, uv0: np.ndarray, seed: np.ndarray, cam0: Camera, ca
         guess[need] = g
     fin = np.all(np.isfinite(guess), axis=1)
     uvc = np.full((n, 2), np.nan)
+    xy_out = np.full((n, 2), np.nan)
     ok = np.zeros(n, bool)
     if not np.any(fin):
-        return uvc, ok
+        return (uvc, ok, xy_out) if with_xy else (uvc, ok)
     idx = np.flatnonzero(fin)
     lr_cfg = replace(config, fb_threshold_px=config.stereo_lr_px)
     uv_c, good, _ = klt_track(img0, imgc, uv0[idx], guess[idx], lr_cfg, fb_check=True)
@@ -100,6 +103,7 @@ def stereo_match(img0, imgc, uv0: np.ndarray, seed: np.ndarray, cam0: Camera, ca
         if np.linalg.norm(c_p_0) > 0:
             acc &= (lam0 > 0) & (lamc > 0)
         uvc[idx[acc]] = uv_c[acc]
+        xy_out[idx[acc]] = xyc[acc]
         ok[idx[acc]] = True
-    return uvc, ok
+    return (uvc, ok, xy_out) if with_xy else (uvc, ok)
 

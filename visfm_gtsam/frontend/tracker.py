@@ -17,8 +17,9 @@ Per frame (``FeatureTracker.process``):
    matched from camera 0 into cameras c = 1..C-1 (:mod:`.stereo`), seeded
    with the gyro-rotated previous pixel of camera c when there is one; a
    track camera c lost is not retried.  Stereo observations share the point id.
-6. Observations are undistorted through each camera's model; rolling
-   shutter: t_obs = t + v * row_time with v the distorted row.
+6. Observations are undistorted through each camera's model, once per pixel (the tracker keeps each
+   track's undistorted coordinates next to its pixel: prediction, RANSAC, stereo and the output use
+   them); rolling shutter: t_obs = t + v * row_time with v the distorted row.
 
 State per track: id, last pixel per camera, age.  Nothing else is kept, so
 memory does not grow with the sequence length.
@@ -125,6 +126,7 @@ class FeatureTracker:
         self._n_cams = n_cams
         self._ids = np.zeros(0, np.int64)
         self._uv = np.zeros((n_cams, 0, 2))
+        self._xy = np.zeros((n_cams, 0, 2))  # _uv undistorted (computed once per pixel, NaN where _uv is)
         self._age = np.zeros(0, np.int64)
         self._next_id = 0
         self._prev_t: float | None = None
@@ -154,6 +156,7 @@ class FeatureTracker:
         self._end_tracks(~keep)
         self._ids = self._ids[keep]
         self._uv = self._uv[:, keep]
+        self._xy = self._xy[:, keep]
         self._age = self._age[keep]
 
     # ------------------------------------------------------------------ input
@@ -226,6 +229,8 @@ class FeatureTracker:
                 add = np.full((self._n_cams, m, 2), np.nan)
                 add[0] = new_uv
                 self._uv = np.concatenate([self._uv, add], axis=1)
+                add[0] = undistort_pixels(cam0, new_uv)
+                self._xy = np.concatenate([self._xy, add], axis=1)
                 self._age = np.concatenate([self._age, np.zeros(m, np.int64)])
                 self._counts["detected"] += m
         t_d = time.perf_counter()
@@ -237,10 +242,14 @@ class FeatureTracker:
             seed = self._uv[c][todo]
             if b0_R_b1 is not None and np.any(seen):
                 fin = np.isfinite(seed[:, 0])
-                seed[fin] = rotate_pixels(cams[c], seed[fin], camera_rotation(cams[c], b0_R_b1))
-            uvc, ok = stereo_match(grays[0], grays[c], self._uv[0][todo], seed, cam0, cams[c], cfg)
+                seed[fin] = rotate_pixels(cams[c], seed[fin], camera_rotation(cams[c], b0_R_b1),
+                                          xy=self._xy[c][todo][fin])
+            uvc, ok, xyc = stereo_match(grays[0], grays[c], self._uv[0][todo], seed, cam0, cams[c], cfg,
+                                        xy0=self._xy[0][todo], with_xy=True)
             self._uv[c][:] = np.nan
             self._uv[c][todo] = uvc
+            self._xy[c][:] = np.nan
+            self._xy[c][todo] = xyc
             self._counts["stereo_attempted"] += int(todo.size)
             self._counts["stereo_matched"] += int(ok.sum())
         t_e = time.perf_counter()
@@ -256,11 +265,11 @@ class FeatureTracker:
         cfg = self.config
         cam0 = self.rig.cameras[0]
         t0 = time.perf_counter()
-        uv0 = self._uv[0]
+        uv0, xy0_all = self._uv[0], self._xy[0]
         c1_R_c0 = None
         if b0_R_b1 is not None:
             c1_R_c0 = camera_rotation(cam0, b0_R_b1)
-            guess = rotate_pixels(cam0, uv0, c1_R_c0)
+            guess = rotate_pixels(cam0, uv0, c1_R_c0, xy=xy0_all)
         else:
             guess = uv0.copy()
         if cfg.tracker is TrackerKind.KLT:
@@ -273,10 +282,13 @@ class FeatureTracker:
         self._counts["lost_track"] += int((~ok & ~fb_fail).sum())
         t1 = time.perf_counter()
         self._time["track"] += t1 - t0
-        idx = np.flatnonzero(ok) if cfg.ransac else np.zeros(0, int)
+        tracked = np.flatnonzero(ok)
+        xy1_all = np.full_like(uv1, np.nan)
+        xy1_all[tracked] = undistort_pixels(cam0, uv1[tracked])
+        idx = tracked if cfg.ransac else np.zeros(0, int)
         if idx.size:
-            xy0 = undistort_pixels(cam0, uv0[idx])
-            xy1 = undistort_pixels(cam0, uv1[idx])
+            xy0 = xy0_all[idx]
+            xy1 = xy1_all[idx]
             fin = np.all(np.isfinite(xy0), axis=1) & np.all(np.isfinite(xy1), axis=1)
             inl = np.zeros(idx.size, bool)
             f = cam0.focal_px
@@ -290,6 +302,7 @@ class FeatureTracker:
             ok[idx[~inl]] = False
         self._time["ransac"] += time.perf_counter() - t1
         self._uv[0] = np.where(ok[:, None], uv1, np.nan)
+        self._xy[0] = np.where(ok[:, None], xy1_all, np.nan)
         self._keep(ok)
         self._age = self._age + 1
 
@@ -300,7 +313,7 @@ class FeatureTracker:
             m = np.isfinite(uv[:, 0])
             if not np.any(m):
                 continue
-            xy = undistort_pixels(self.rig.cameras[c], uv[m])
+            xy = self._xy[c][m]
             # rays beyond max_ray_angle_deg (fisheye) have no usable normalized coordinates: not output
             good = np.all(np.isfinite(xy), axis=1) & (np.einsum("ni,ni->n", xy, xy) <= self._max_tan2)
             pid = self._ids[m][good]
