@@ -416,6 +416,15 @@ MUTATIONS = [
       "active = active[np.abs(new - th) > 1e-15 * np.maximum(1.0, np.abs(new))]",
       "active = active[:0]",
       ("tests/test_lens.py",), why="the equidistant inversion stopped after one Newton step"),
+    M("frontend_kept_xy_stale", "frontend", "visfm_gtsam/frontend/tracker.py",
+      "self._xy[0] = np.where(ok[:, None], xy1_all, np.nan)",
+      "self._xy[0] = self._xy[0]",
+      ("tests/frontend/test_frontend_rendered.py", "-k", "kept"),
+      why="the kept undistorted coordinates not moved with the tracked pixels"),
+    M("stream_child_left_running", "recording", "visfm_gtsam/cli/vio.py",
+      "            rec.frames.close()\n",
+      "            pass\n",
+      ("tests/cli/test_cli.py", "-k", "stops_the_front_end"), why="a failed vio leaves its front-end process running"),
 ]
 
 

@@ -62,3 +62,29 @@ def test_rendered_room_rolling_shutter():
     tr, err, serr = _sequence(row_time=40e-6, n_frames=4)
     assert np.median(err) <= 0.3  # measured 0.099 px
     assert np.median(serr) <= 0.2  # measured 0.066 px
+
+
+def test_kept_undistorted_coordinates_equal_a_fresh_undistortion():
+    """The tracker undistorts each pixel once and keeps the result with the track (prediction, RANSAC, stereo and
+    the output reuse it): every frame's output equals undistorting the live pixels afresh, bit for bit, through
+    tracking, loss, detection and stereo re-matching (radial distortion, rolling shutter)."""
+    from visfm_gtsam.types import undistort_pixels
+
+    scene = render.make_room_scene(np.random.default_rng(0))
+    traj = motions.make_motion("walking", np.random.default_rng(1))
+    rig = make_rig(stereo=True, dist=DIST, row_time=40e-6)
+    ren = render.Renderer(scene, rig, render.RenderConfig(noise_sigma=1.0))
+    ti = np.arange(0.0, 1.0, 0.005)
+    imu = ImuData(ti, traj.omega_body(ti), traj.specific_force(ti))
+    tr = FeatureTracker(rig, FrontendConfig(max_tracks=120))
+    rng = np.random.default_rng(3)
+    for k in range(8):
+        t = 0.2 + 0.05 * k
+        fr = tr.process(t, [ren.render(traj, t, c, rng=rng).image for c in range(2)], imu)
+        for c in range(2):
+            ids, uv = tr.pixels(c)
+            xy = undistort_pixels(rig[c], uv)
+            rows = fr.cam == c
+            assert ids.size > 50 and np.array_equal(fr.point_id[rows], ids)
+            assert np.array_equal(fr.xy[rows], xy)
+    assert tr.stats.detected > 120 and tr.stats.lost_track + tr.stats.lost_fb + tr.stats.rejected_ransac > 0
