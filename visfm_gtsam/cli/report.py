@@ -104,7 +104,9 @@ def _plots(out: Path, t, p, v, ba, bg, run: VioRun, p_online) -> dict:
 
     stem = out.with_suffix("")
     paths = {}
+    # fixed margins instead of tight_layout (it costs a third of the plotting time at the end of a run)
     fig, ax = plt.subplots(figsize=(5.5, 5))
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.1, top=0.93)
     if p_online is not None:
         ax.plot(p_online[:, 0], p_online[:, 1], lw=0.6, color="0.6", label="online (as frames arrived)")
     ax.plot(p[:, 0], p[:, 1], lw=1.2, label="final (smoothed)")
@@ -118,10 +120,10 @@ def _plots(out: Path, t, p, v, ba, bg, run: VioRun, p_online) -> dict:
     ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     paths["topdown_png"] = Path(f"{stem}_topdown.png")
-    fig.tight_layout()
     fig.savefig(paths["topdown_png"], dpi=110)
     plt.close(fig)
     fig, axs = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.08, top=0.95, hspace=0.12)
     for i, lab in enumerate("xyz"):
         axs[0].plot(t, v[:, i], lw=1, label=f"v{lab}")
         axs[1].plot(t, ba[:, i], lw=1, label=f"b_a{lab}")
@@ -135,7 +137,6 @@ def _plots(out: Path, t, p, v, ba, bg, run: VioRun, p_online) -> dict:
         a.legend(loc="upper right", fontsize=7, ncol=3)
         a.grid(alpha=0.3)
     paths["states_png"] = Path(f"{stem}_velocity_bias.png")
-    fig.tight_layout()
     fig.savefig(paths["states_png"], dpi=110)
     plt.close(fig)
     return paths
