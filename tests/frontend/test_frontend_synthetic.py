@@ -205,6 +205,9 @@ def test_the_tracker_drops_the_matches_its_ransac_rejects(texture, monkeypatch, 
         last = bad_ids[-max(1, len(bad_ids) // 4):]
         assert sum(i in out for i in last) >= 0.5 * len(last)
         return
-    # measured: every corrupted track dropped; allow 5 % slack
-    assert len([i for i in bad_ids if i in out]) <= 0.05 * len(bad_ids)
-    assert tr.stats.rejected_ransac >= 0.9 * len(bad_ids)
+    # a corruption along its epipolar line is invisible to any two-view test: over the generator seeds 5-14, 0-3
+    # of the 58 corrupted tracks reach the frame (0-2 with klt_epsilon 0.01); a RANSAC that stopped rejecting
+    # would let ~all through
+    assert len([i for i in bad_ids if i in out]) <= 0.1 * len(bad_ids)
+    # measured 47-56 rejections for the 58 corruptions over the seeds 5-14 (others leave the image first)
+    assert tr.stats.rejected_ransac >= 0.75 * len(bad_ids)

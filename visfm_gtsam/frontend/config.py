@@ -62,7 +62,12 @@ class FrontendConfig:
     ``scripts/bench_frontend.py`` (752x480, 200 tracks) both reach ~0.025 px
     against exact correspondences, KLT in ~2.5 ms per frame, ECC in ~17-25 ms
     and with more lost tracks.  A 15 px window costs 0.001 px of accuracy
-    against 21 px and saves ~20 % of the tracking time.
+    against 21 px and saves ~20 % of the tracking time.  ``klt_epsilon`` 0.03 px
+    (each level's iteration stops once its step is below it): against 0.01 px the
+    same track error on the rendered room (median 0.090 px against the exact
+    correspondences, tests/frontend/test_frontend_rendered.py), 5-7 % less front-end
+    time, and the VIO ATE of five rendered folders within their seed-to-seed spread
+    (docs/benchmarks.md).
 
     Outliers: ``ransac_threshold_px`` on the epipolar distance of the
     rotation-compensated 2-point model, ``ransac_iterations`` hypotheses,
@@ -97,7 +102,7 @@ class FrontendConfig:
     klt_window: int = 15
     klt_levels: int = 3
     klt_iterations: int = 30
-    klt_epsilon: float = 0.01
+    klt_epsilon: float = 0.03
     fb_threshold_px: float = 0.5
     ecc_patch: int = 21
     ecc_iterations: int = 30
