@@ -141,8 +141,9 @@ class FrameStream:
     """Front-end frames of an image source, produced by a child process while the caller consumes them.
 
     Iterating starts a process that decodes the images one frame at a time and runs the front end;
-    its :class:`Frame` objects come through a bounded queue (``queue_frames`` frames: memory stays
-    flat however long the sequence), so on two cores the front end and the caller's smoother run in
+    its :class:`Frame` objects come through a bounded queue (``queue_frames`` frames, ~16 kB each at 200
+    tracks: memory stays flat however long the sequence; the default 256 lets the child run ahead while
+    the caller loads its own modules), so on two cores the front end and the caller's smoother run in
     parallel.  After the iteration, :attr:`stats` and :attr:`snapshot` hold what the front end
     reported, :attr:`skipped` and :attr:`blackouts` its skipped frames and spans without tracks (as
     :class:`Recording`'s, also when the child stopped on an error).  A failure in the child is
