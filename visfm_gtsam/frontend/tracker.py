@@ -21,8 +21,8 @@ Per frame (``FeatureTracker.process``):
    track's undistorted coordinates next to its pixel: prediction, RANSAC, stereo and the output use
    them); rolling shutter: t_obs = t + v * row_time with v the distorted row.
 
-State per track: id, last pixel per camera, age.  Nothing else is kept, so
-memory does not grow with the sequence length.
+State per track: id, last pixel per camera and its undistorted coordinates, age.  Nothing else
+is kept, so memory does not grow with the sequence length.
 """
 
 from __future__ import annotations
