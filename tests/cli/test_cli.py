@@ -160,6 +160,26 @@ def test_vio_bad_config_on_images_stops_the_front_end_process(tmp_path):
     assert multiprocessing.active_children() == []
 
 
+def test_vio_timeline_script_marks_both_processes_in_causal_order(tmp_path):
+    """scripts/vio_timeline.py (the start-up figures of docs/benchmarks.md): marks from the caller and from the
+    front-end process it starts, on one clock, in the order the run makes them happen."""
+    from visfm_gtsam.sim.rendered import euroc_like_rig, render_sequence
+
+    folder = render_sequence(tmp_path / "seq", duration=1.0, rig=euroc_like_rig(scale=0.5, stereo=False), tracks=False)
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "vio_timeline.py"), "--json", "--", str(folder),
+                          "--out", str(tmp_path / "t.txt"), "--quiet", "--no-plots"],
+                         capture_output=True, text=True, cwd=tmp_path)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res["rc"] in (0, 1), out.stderr[-2000:]
+    t = {(m["process"], m["event"].split(" (")[0]): m["t"] for m in res["marks"]}
+    order = [("main", "python up"), ("main", "front-end process started"), ("child", "front end starts"),
+             ("child", "frame 1 handed over"), ("main", "frame 1 taken"), ("main", "last frame taken"),
+             ("main", "command done")]
+    assert all(k in t for k in order), sorted(t)
+    assert [t[k] for k in order] == sorted(t[k] for k in order)
+    assert t[("child", "front end done")] <= t[("main", "last frame taken")]
+
+
 def test_vio_bad_override_is_exit_2(capsys):
     assert main(["vio", "--set", "smoother.keyframes.max_dt=-1", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
