@@ -65,7 +65,7 @@ class FrontendConfig:
     against 21 px and saves ~20 % of the tracking time.  ``klt_epsilon`` 0.03 px
     (each level's iteration stops once its step is below it): against 0.01 px the
     same track error on the rendered room (median 0.090 px against the exact
-    correspondences, tests/frontend/test_frontend_rendered.py), 5-7 % less front-end
+    correspondences, tests/frontend/test_frontend_rendered.py), 4-8 % less front-end
     time, and the VIO ATE of five rendered folders within their seed-to-seed spread
     (docs/benchmarks.md).
 
