@@ -64,8 +64,8 @@ class FrontendConfig:
     and with more lost tracks.  A 15 px window costs 0.001 px of accuracy
     against 21 px and saves ~20 % of the tracking time.  ``klt_epsilon`` 0.03 px
     (each level's iteration stops once its step is below it): against 0.01 px the
-    same track error on the rendered room (median 0.090 px against the exact
-    correspondences, tests/frontend/test_frontend_rendered.py), 4-8 % less front-end
+    same track error against exact correspondences (0.026 px on the synthetic plane
+    of scripts/bench_frontend.py), 4-8 % less front-end
     time, and the VIO ATE of five rendered folders within their seed-to-seed spread
     (docs/benchmarks.md).
 
