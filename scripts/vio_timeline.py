@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import tempfile
 import time
 
@@ -97,12 +96,15 @@ _install()
 
 
 def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    as_json = "--json" in argv[: argv.index("--")] if "--" in argv else "--json" in argv
-    if "--" not in argv or argv[0] in ("-h", "--help"):
-        print(__doc__)
-        return 0 if argv[:1] in (["-h"], ["--help"]) else 2
-    vio_args = argv[argv.index("--") + 1:]
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json", action="store_true", help="also print one JSON object with every mark")
+    ap.add_argument("vio_args", nargs=argparse.REMAINDER, help="-- then the arguments of visfm vio")
+    args = ap.parse_args(argv)
+    vio_args = args.vio_args[1:] if args.vio_args[:1] == ["--"] else args.vio_args
+    if not vio_args:
+        ap.error("the arguments of visfm vio after --")
     from visfm_gtsam.cli.main import main as visfm
 
     _mark("python up")
@@ -118,7 +120,7 @@ def main(argv=None) -> int:
     rows.sort(key=lambda r: r["t"])
     for r in rows:
         print(f"{r['t']:7.3f} s  {r['process']:5s}  cpu {r['cpu']:6.3f} s  {r['event']}")
-    if as_json:
+    if args.json:
         print(json.dumps({"rc": rc, "marks": rows}))
     return rc
 

@@ -96,13 +96,14 @@ class Admission:
     rejected: int = 0
 
 
-def reprojects_within(T_wc: gtsam.Pose3, pt, xy, tol: float) -> bool:
-    """True if world point ``pt`` is in front of camera ``T_wc`` and reprojects within ``tol`` (normalized
-    units) of the normalized observation ``xy``."""
-    pc = T_wc.transformTo(pt)
-    if pc[2] <= 0:
-        return False
-    return bool(np.hypot(pc[0] / pc[2] - xy[0], pc[1] / pc[2] - xy[1]) <= tol)
+def reprojects_within(T_wc: np.ndarray, pts: np.ndarray, xy: np.ndarray, tol) -> np.ndarray:
+    """(n,) bool: world point ``pts[i]`` (n, 3) is in front of camera ``T_wc[i]`` ((n, 4, 4) world <- camera
+    matrices) and reprojects within ``tol`` (normalized units, scalar or (n,)) of the normalized observation
+    ``xy[i]`` (n, 2)."""
+    pc = np.einsum("nji,nj->ni", T_wc[:, :3, :3], pts - T_wc[:, :3, 3])    # the points in the cameras
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.hypot(pc[:, 0] / pc[:, 2] - xy[:, 0], pc[:, 1] / pc[:, 2] - xy[:, 1])
+    return (pc[:, 2] > 0) & (err <= tol)
 
 
 def triangulate_midpoint(T_wc, xy, focal, config) -> np.ndarray | None:
@@ -210,19 +211,15 @@ class Landmarks:
 
         # observations of landmarks already in the graph: gated in one batch against the current estimate
         n_obs = pid.shape[0]
+        gated = np.zeros(n_obs, bool)
+        gated[[n for n in range(n_obs) if (tr := tracks.get(int(pid[n]))) is not None and tr.in_graph]] = True
         passed = np.zeros(n_obs, bool)
-        gi = [n for n in range(n_obs) if (tr := tracks.get(int(pid[n]))) is not None and tr.in_graph]
-        if gi:
+        gi = np.flatnonzero(gated)
+        if gi.size:
             pts = np.array([point_of(int(pid[n])) for n in gi], dtype=float).reshape(-1, 3)
             T = poses[k] @ np.array([sensor_matrix(sensor[n]) for n in gi])        # world <- camera
-            pc = np.einsum("nji,nj->ni", T[:, :3, :3], pts - T[:, :3, 3])
-            tol = c.outlier_px / np.array([self._focal[int(cam[n])] for n in gi])
-            with np.errstate(divide="ignore", invalid="ignore"):
-                err = np.hypot(pc[:, 0] / pc[:, 2] - xy[gi, 0], pc[:, 1] / pc[:, 2] - xy[gi, 1])
-            passed[gi] = (pc[:, 2] > 0) & (err <= tol)
-            gated = set(gi)
-        else:
-            gated = set()
+            passed[gi] = reprojects_within(T, pts, xy[gi], c.outlier_px / np.array([self._focal[int(cam[n])]
+                                                                                    for n in gi]))
         for n in range(n_obs):
             p = int(pid[n])
             ci = int(cam[n])
@@ -232,8 +229,9 @@ class Landmarks:
             if tr.in_graph:
                 # gate gross outliers against the current estimate (batched above; a landmark admitted at this
                 # keyframe is gated here against its new point)
-                ok = passed[n] if n in gated else reprojects_within(
-                    pose_k.compose(sensor[n]), out.new_points[p], xy[n], c.outlier_px / self._focal[ci])
+                ok = passed[n] if gated[n] else reprojects_within(
+                    (poses[k] @ sensor_matrix(sensor[n]))[None], out.new_points[p][None], xy[n][None],
+                    c.outlier_px / self._focal[ci])[0]
                 if not ok:
                     out.rejected += 1
                     continue
