@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
+import math
+
 import numpy as np
 
 from .errors import InputError
@@ -97,7 +99,7 @@ def finite_scalar(name: str, value, *, positive: bool = False, nonneg: bool = Fa
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise InputError(name, "a real number", describe(value))
     v = float(value)
-    if not np.isfinite(v):
+    if not math.isfinite(v):
         raise InputError(name, "a finite number", repr(v))
     if positive and v <= 0:
         raise InputError(name, "a positive number", repr(v))

@@ -110,13 +110,12 @@ class ImuKinematics:
         wf = np.empty((6, n))
         wf[0:3, 1:n - 1] = imu.gyro[i0:i1].T
         wf[3:6, 1:n - 1] = imu.acc[i0:i1].T
-        wf[:, 0] = _lerp_sample(imu, t0)
-        wf[:, n - 1] = _lerp_sample(imu, tg[n - 1])
+        wf[:, [0, n - 1]] = _lerp_ends(imu, t0, tg[n - 1])
         wf[0:3] -= bg[:, None]
         self._grid = tg
         self._wf = wf
         w, f = wf[0:3], wf[3:6]
-        h = np.diff(tg)
+        h = tg[1:] - tg[:-1]
         # midpoint rotation increments, their prefix product, R at every node (rows: R flattened row-major)
         q = np.empty((4, n))
         q[:, 0] = (1.0, 0.0, 0.0, 0.0)
@@ -169,7 +168,7 @@ class ImuKinematics:
     def at(self, t) -> KinematicTerms:
         """Terms of eq. (3) at absolute times t (n,) in [t0, t_end]."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        if t.ndim != 1 or not np.all(np.isfinite(t)):
+        if t.ndim != 1 or not np.isfinite(t).all():
             raise InputError("t", "a finite 1-D array of query times", f"shape {t.shape}")
         eps = 1e-9
         if t.size and (t.min() < self.t0 - eps or t.max() > self.t_end + eps):
@@ -183,19 +182,21 @@ class ImuKinematics:
         if self._grid.shape[0] == 1:
             return KinematicTerms(t - self.t0, np.broadcast_to(np.eye(3), (m, 3, 3)).copy(),
                                   np.zeros((m, 3)), np.zeros((m, 3, 3)))
-        k, d, R_t, Y_t = self._partial_step(t)
+        k, d, Y_t = self._partial_step(t)
         Y_k = self._Y.take(k, axis=1)
         SB = self._S.take(k, axis=1) + d * self._V.take(k, axis=1) + (d * d / 6.0) * (2.0 * Y_k + Y_t)
-        return KinematicTerms(t - self.t0, R_t.copy(), np.ascontiguousarray(SB[0:3].T),  # R_t: kept in the memo
-                              np.ascontiguousarray(SB[3:12].T).reshape(m, 3, 3))
+        return KinematicTerms(t - self.t0, np.ascontiguousarray(Y_t[3:12].T).reshape(m, 3, 3),
+                              np.ascontiguousarray(SB[0:3].T), np.ascontiguousarray(SB[3:12].T).reshape(m, 3, 3))
 
     def _partial_step(self, t: np.ndarray):
-        """Node k with grid[k] <= t < grid[k+1], d = t - grid[k], R(t) (n, 3, 3) and Y(t) = [R(t) f(t); R(t)]
-        (12, n) from the interpolated samples (the partial step of the module doc, step 4).  Needs >= 2 nodes."""
+        """Node k with grid[k] <= t < grid[k+1], d = t - grid[k] and Y(t) = [R(t) f(t); R(t)] (12, n) from the
+        interpolated samples (the partial step of the module doc, step 4: the node's quaternion times the
+        midpoint increment over [t_k, t]).  Needs >= 2 nodes."""
         memo = self._step_memo
         if memo is not None and memo[0].shape == t.shape and np.array_equal(memo[0], t):
             return memo[1]
         tg = self._grid
+        n = t.shape[0]
         k = tg.searchsorted(t, side="right") - 1
         np.minimum(k, tg.shape[0] - 2, out=k)
         np.maximum(k, 0, out=k)
@@ -203,15 +204,14 @@ class ImuKinematics:
         a = d / (tg[k + 1] - tg[k])
         wf_k = self._wf.take(k, axis=1)
         wf_t = wf_k + a * (self._wf.take(k + 1, axis=1) - wf_k)
-        w_k, w_t = wf_k[0:3], wf_t[0:3]
-        R_k = np.ascontiguousarray(self._Y[3:12].take(k, axis=1).T).reshape(-1, 3, 3)
-        R_t = R_k @ _so3_exp_rows(0.5 * (w_k + w_t) * d)
-        Y_t = np.empty((12, t.shape[0]))
-        Y_t[3:12] = R_t.reshape(-1, 9).T
-        Y_t[0:3] = np.einsum("ijn,jn->in", Y_t[3:12].reshape(3, 3, -1), wf_t[3:6])
+        q_k = self._q.take(k, axis=1)
+        q_t = _HAMILTON @ (q_k[:, None, :] * _quat_exp(0.5 * (wf_k[0:3] + wf_t[0:3]) * d)[None, :, :]).reshape(16, n)
+        Y_t = np.empty((12, n))
+        np.matmul(_QUAT_TO_ROT, (q_t[:, None, :] * q_t[None, :, :]).reshape(16, n), out=Y_t[3:12])
+        Y_t[0:3] = np.einsum("ijn,jn->in", Y_t[3:12].reshape(3, 3, n), wf_t[3:6])
         # the solvers ask at() and velocity_terms() for the same times (global shutter: the frame times)
-        self._step_memo = (t.copy(), (k, d, R_t, Y_t))
-        return k, d, R_t, Y_t
+        self._step_memo = (t.copy(), (k, d, Y_t))
+        return k, d, Y_t
 
     def velocity_terms(self, t) -> tuple[np.ndarray, np.ndarray]:
         """(Vy (n, 3), VR (n, 3, 3)): single integrals of R f and R at absolute times t.
@@ -225,7 +225,7 @@ class ImuKinematics:
         m = t.shape[0]
         if self._grid.shape[0] == 1:
             return np.zeros((m, 3)), np.zeros((m, 3, 3))
-        k, d, _, Y_t = self._partial_step(t)
+        k, d, Y_t = self._partial_step(t)
         V = self._V.take(k, axis=1) + 0.5 * d * (self._Y.take(k, axis=1) + Y_t)
         return np.ascontiguousarray(V[0:3].T), np.ascontiguousarray(V[3:12].T).reshape(m, 3, 3)
 
@@ -249,13 +249,14 @@ class ImuKinematics:
         if self._q is None:
             return so3_log(self.rotations)
         q = self._q
-        sign = np.where(q[0] < 0.0, -1.0, 1.0)  # q and -q are the same rotation: take w >= 0
-        w = q[0] * sign
-        v = q[1:4] * sign
-        s = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-        small = s < 1e-12
-        scale = np.where(small, 2.0 / np.where(w < 1e-300, 1.0, w), 2.0 * np.arctan2(s, w) / np.where(small, 1.0, s))
-        return (v * scale).T
+        # angle 2 atan2(|v|, |w|) along v, with the sign of w (q and -q are the same rotation); |v| -> 0 gives
+        # 2 / |w| (atan2 is exact to the last digit there), and v = 0 gives 0
+        s = np.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        scale = np.arctan2(s, np.abs(q[0]))
+        scale /= np.maximum(s, 1e-300)
+        np.copysign(scale, q[0], out=scale)
+        scale *= 2.0
+        return (q[1:4] * scale).T
 
 
 #: (9, 16) map from the products q_i q_j (i, j in w x y z, row-major) to R (row-major) of a unit quaternion
@@ -277,40 +278,16 @@ for _i, _j, _k, _v in ((0, 0, 0, 1), (0, 1, 1, -1), (0, 2, 2, -1), (0, 3, 3, -1)
     _HAMILTON[_i, 4 * _j + _k] = _v
 
 
-def _so3_exp_rows(phi: np.ndarray) -> np.ndarray:
-    """(3, n) rotation vectors -> (n, 3, 3) rotations: Rodrigues' formula ``I + a K + b K^2`` with
-    ``K^2 = phi phi^T - |phi|^2 I`` (Taylor series below 1e-4 rad), as :func:`visfm_gtsam.lie.so3_exp`."""
-    x, y, z = phi
-    th2 = x * x + y * y + z * z
-    small = th2 < 1e-8  # |phi| < 1e-4
-    safe = np.sqrt(np.where(small, 1.0, th2))
-    a = np.where(small, 1.0 - th2 / 6.0 + th2 * th2 / 120.0, np.sin(safe) / safe)
-    b = np.where(small, 0.5 - th2 / 24.0 + th2 * th2 / 720.0, (1.0 - np.cos(safe)) / (safe * safe))
-    R = np.empty((phi.shape[1], 3, 3))
-    xx, yy, zz = x * x, y * y, z * z
-    R[:, 0, 0] = 1.0 - b * (yy + zz)
-    R[:, 1, 1] = 1.0 - b * (xx + zz)
-    R[:, 2, 2] = 1.0 - b * (xx + yy)
-    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
-    ax, ay, az = a * x, a * y, a * z
-    R[:, 0, 1] = bxy - az
-    R[:, 1, 0] = bxy + az
-    R[:, 0, 2] = bxz + ay
-    R[:, 2, 0] = bxz - ay
-    R[:, 1, 2] = byz - ax
-    R[:, 2, 1] = byz + ax
-    return R
-
-
 def _quat_exp(phi: np.ndarray) -> np.ndarray:
     """(3, n) rotation vectors -> (4, n) unit quaternions (w x y z)."""
-    th2 = phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]
-    th = np.sqrt(th2)
-    small = th < 1e-4
+    th = np.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    half = 0.5 * th
     out = np.empty((4, phi.shape[1]))
-    np.cos(0.5 * th, out=out[0])
-    # sin(th/2)/th, Taylor series below 1e-4 rad (first omitted term th^4/3840 < 3e-20)
-    k = np.where(small, 0.5 - th2 / 48.0, np.sin(0.5 * th) / np.where(small, 1.0, th))
+    np.cos(half, out=out[0])
+    # sin(th/2)/th: sin is accurate to the last digit for tiny arguments (sin(x)/x = 1 - x^2/6), so no series
+    # is needed; th = 0 gives 0 / tiny = 0, the exact vector part
+    k = np.sin(half)
+    k /= np.maximum(th, 1e-300)
     np.multiply(phi, k, out=out[1:4])
     return out
 
@@ -332,12 +309,13 @@ def _quat_cumprod(q: np.ndarray) -> np.ndarray:
     return out
 
 
-def _lerp_sample(imu: ImuData, t: float) -> np.ndarray:
-    """(6,) gyro and specific force linearly interpolated at time t (clamped to the samples)."""
+def _lerp_ends(imu: ImuData, t0: float, t1: float) -> np.ndarray:
+    """(6, 2) gyro and specific force linearly interpolated at t0 and t1 (clamped to the samples)."""
     ts = imu.t
-    j = min(max(int(ts.searchsorted(t, side="right")) - 1, 0), ts.shape[0] - 2)
-    a = min(max((t - float(ts[j])) / float(ts[j + 1] - ts[j]), 0.0), 1.0)
-    out = np.empty(6)
-    out[0:3] = imu.gyro[j] + a * (imu.gyro[j + 1] - imu.gyro[j])
-    out[3:6] = imu.acc[j] + a * (imu.acc[j + 1] - imu.acc[j])
-    return out
+    last = ts.shape[0] - 2
+    j0, j1 = (min(max(j - 1, 0), last) for j in ts.searchsorted((t0, t1), side="right").tolist())
+    idx = [j0, j0 + 1, j1, j1 + 1]
+    ta, tb, tc, td = ts[idx].tolist()
+    a = np.array((min(max((t0 - ta) / (tb - ta), 0.0), 1.0), min(max((t1 - tc) / (td - tc), 0.0), 1.0)))
+    s = np.concatenate((imu.gyro[idx], imu.acc[idx]), axis=1)                # (4, 6): samples j0, j0+1, j1, j1+1
+    return (s[0::2] + a[:, None] * (s[1::2] - s[0::2])).T

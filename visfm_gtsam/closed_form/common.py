@@ -125,19 +125,28 @@ def _groups(x: np.ndarray):
     """(distinct values, inverse, counts) of a 1-D array, as ``np.unique`` returns them; by its runs
     when ``x`` is already non-decreasing (observations stored time by time), without sorting."""
     n = x.shape[0]
-    if n > 1 and bool(np.all(x[1:] >= x[:-1])):
+    if n > 1 and bool((x[1:] >= x[:-1]).all()):
         new = np.empty(n, dtype=bool)
         new[0] = True
         np.not_equal(x[1:], x[:-1], out=new[1:])
-        starts = np.flatnonzero(new)
-        return x[starts], np.cumsum(new) - 1, np.diff(np.append(starts, n))
+        starts = new.nonzero()[0]
+        counts = _run_lengths(starts, n)
+        return x[starts], np.repeat(np.arange(starts.shape[0]), counts), counts
     return np.unique(x, return_inverse=True, return_counts=True)
+
+
+def _run_lengths(starts: np.ndarray, n: int) -> np.ndarray:
+    """Lengths of the runs that begin at ``starts`` (increasing, starts[0] = 0) in an array of length n."""
+    counts = np.empty_like(starts)
+    np.subtract(starts[1:], starts[:-1], out=counts[:-1])
+    counts[-1] = n - starts[-1]
+    return counts
 
 
 def _point_index(pid: np.ndarray):
     """(point_ids, pid_inv, order, starts, counts) of the observations' point ids (see :class:`Prepared`)."""
     n = pid.shape[0]
-    if n > 1 and bool(np.all(pid[1:] >= pid[:-1])):
+    if n > 1 and bool((pid[1:] >= pid[:-1]).all()):
         order = None
         sp = pid
     else:
@@ -149,9 +158,9 @@ def _point_index(pid: np.ndarray):
     new = np.empty(n, dtype=bool)
     new[0] = True
     np.not_equal(sp[1:], sp[:-1], out=new[1:])
-    starts = np.flatnonzero(new)
-    counts = np.diff(np.append(starts, n))
-    seg = np.cumsum(new) - 1
+    starts = new.nonzero()[0]
+    counts = _run_lengths(starts, n)
+    seg = np.repeat(np.arange(starts.shape[0]), counts)
     if order is None:
         pid_inv = seg
     else:
@@ -239,8 +248,8 @@ def rotation_diagnostics(kin, R_at_obs_times: np.ndarray | None = None) -> tuple
     n = phi.shape[0]
     mx = math.sqrt(float(np.einsum("ni,ni->n", phi, phi).max()))
     if n > 1:
-        dev = phi - phi.mean(axis=0)
-        ev = np.linalg.eigvalsh(dev.T @ dev / n)
+        dev = phi - phi.sum(axis=0) * (1.0 / n)
+        ev = np.linalg.eigvalsh(dev.T @ dev * (1.0 / n))
     else:
         ev = np.zeros(3)
     return math.degrees(mx), math.degrees(2.0 * math.sqrt(max(float(ev[1]), 0.0)))
@@ -261,14 +270,15 @@ def acc_excitation(kin, window: Window, b_a) -> float:
     if b_a is not None:
         Vy = Vy - VR @ b_a
     a = (Vy[1:] - Vy[:-1]) / (ft[1:] - ft[:-1])[:, None]
-    a -= a.mean(axis=0)
-    return float(np.sqrt(np.einsum("ij,ij->", a, a) / a.shape[0]))
+    a -= a.sum(axis=0) * (1.0 / a.shape[0])
+    return math.sqrt(float(np.einsum("ij,ij->", a, a)) / a.shape[0])
 
 
 def cheirality_of(z: np.ndarray, points: np.ndarray, depths: np.ndarray) -> tuple[float, bool]:
     """(share of positive depths, whether z, points and depths are all finite); NaN share if not finite."""
-    finite = bool(np.all(np.isfinite(z)) and np.all(np.isfinite(points)) and np.all(np.isfinite(depths)))
-    return (float(np.mean(depths > 0)) if finite else float("nan")), finite
+    finite = bool(np.isfinite(z).all() and np.isfinite(points).all() and np.isfinite(depths).all())
+    n = depths.shape[0]
+    return (float(np.count_nonzero(depths > 0)) / n if finite and n else float("nan")), finite
 
 
 def assemble(*, solver: str, window: Window, z: np.ndarray, z_free: np.ndarray, cond: float,
@@ -321,32 +331,38 @@ def assemble(*, solver: str, window: Window, z: np.ndarray, z_free: np.ndarray, 
 
 
 def inv_sym3(M: np.ndarray) -> np.ndarray:
-    """Inverse of a stack of symmetric 3x3 matrices (n, 3, 3) by the adjugate.
+    """Inverse of a stack of symmetric 3x3 matrices (n, 3, 3) by the adjugate (see :func:`inv_sym3_packed`)."""
+    return inv_sym3_packed(M.reshape(-1, 9).T[[0, 1, 2, 4, 5, 8]])
+
+
+def inv_sym3_packed(P: np.ndarray) -> np.ndarray:
+    """Inverse (n, 3, 3) of a stack of symmetric 3x3 matrices given packed as rows (6, n): 00, 01, 02, 11, 12,
+    22; by the adjugate.
 
     Blocks with a relative determinant below 1e-14 (a point whose rays are all
     parallel) get the pseudo-inverse instead, so a no-parallax point adds its
     perpendicular constraints and nothing along the ray.
     """
-    a, b, c = M[:, 0, 0], M[:, 0, 1], M[:, 0, 2]
-    d, e, f = M[:, 1, 1], M[:, 1, 2], M[:, 2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    C = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
+    a, b, c, d, e, f = P
+    adj = np.empty((9, P.shape[1]))
+    A, B, C, D, E, F = adj[0], adj[1], adj[2], adj[4], adj[5], adj[8]
+    np.subtract(d * f, e * e, out=A)
+    np.subtract(c * e, b * f, out=B)
+    np.subtract(b * e, c * d, out=C)
+    np.subtract(a * f, c * c, out=D)
+    np.subtract(b * c, a * e, out=E)
+    np.subtract(a * d, b * b, out=F)
     det = a * A + b * B + c * C
-    tr = (a + d + f) / 3.0
+    tr = (a + d + f) * (1.0 / 3.0)
     bad = ~(det > 1e-14 * tr * tr * tr)
     inv_det = 1.0 / np.where(bad, 1.0, det)
-    out = np.empty_like(M)
-    out[:, 0, 0] = A * inv_det
-    out[:, 0, 1] = out[:, 1, 0] = B * inv_det
-    out[:, 0, 2] = out[:, 2, 0] = C * inv_det
-    out[:, 1, 1] = D * inv_det
-    out[:, 1, 2] = out[:, 2, 1] = E * inv_det
-    out[:, 2, 2] = F * inv_det
-    if np.any(bad):
+    adj[0:3] *= inv_det
+    adj[4:6] *= inv_det
+    adj[8] *= inv_det
+    adj[3], adj[6], adj[7] = adj[1], adj[2], adj[5]
+    out = np.ascontiguousarray(adj.T).reshape(-1, 3, 3)
+    if bad.any():
+        M = P.T[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3)
         out[bad] = np.linalg.pinv(M[bad], rcond=1e-10, hermitian=True)
     return out
 
@@ -360,10 +376,13 @@ def bias_basis(prep: Prepared) -> np.ndarray:
     return Bt
 
 
-def camera_positions(prep: Prepared, z: np.ndarray) -> np.ndarray:
-    """p_C (N, 3) in RCS: V z - c, evaluated per (time, camera) pair; z = (v0, g0, [b_a])."""
+def camera_positions(prep: Prepared, z: np.ndarray, rows: bool = False) -> np.ndarray:
+    """p_C (N, 3) in RCS: V z - c, evaluated per (time, camera) pair; z = (v0, g0, [b_a]).
+
+    rows: return them as rows (3, N) instead.
+    """
     tp = prep.dt_u[prep.combo_u]
     pc = tp[:, None] * z[0:3] + (0.5 * tp * tp)[:, None] * z[3:6] - prep.c_pair
     if z.shape[0] == 9:
         pc -= prep.B_u[prep.combo_u] @ z[6:9]
-    return pc.take(prep.cinv, axis=0)
+    return pc.T.take(prep.cinv, axis=1) if rows else pc.take(prep.cinv, axis=0)

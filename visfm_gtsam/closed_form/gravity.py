@@ -53,11 +53,10 @@ def sphere_constrained_min(M: np.ndarray, m: np.ndarray, gamma: float,
     M (3, 3) symmetric; ``hint`` breaks the sign tie of the hard case (and of
     m = 0), e.g. the direction of -mean(R f).
     """
-    M = 0.5 * (M + M.T)
-    d, Q = np.linalg.eigh(M)
+    d, Q = np.linalg.eigh(0.5 * (M + M.T))
     beta = Q.T @ m
-    nb = float(np.linalg.norm(beta))
-    scale = max(abs(d).max(), nb / gamma, 1e-300)
+    nb = math.sqrt(float(beta @ beta))
+    scale = max(float(np.abs(d).max()), nb / gamma, 1e-300)
     tiny = 1e-13 * scale
     if nb <= tiny * gamma:
         # m ~ 0: any minimiser is an eigenvector of the smallest eigenvalue
@@ -82,9 +81,9 @@ def sphere_constrained_min(M: np.ndarray, m: np.ndarray, gamma: float,
 
     # phi(mu) = 1/|g(mu)| - 1/gamma decreases on (-inf, d0): phi(lo) >= 0 >= phi(hi).
     # Scalar safeguarded Newton in plain floats (3 terms; numpy per step costs more than the math).
-    b0 = max(abs(float(beta[0])), tiny * gamma)
-    d0, d1, d2 = (float(x) for x in d)
-    e0, e1, e2 = (float(x) for x in beta)
+    d0, d1, d2 = d.tolist()
+    e0, e1, e2 = beta.tolist()
+    b0 = max(abs(e0), tiny * gamma)
     lo = d0 - nb / gamma
     hi = d0 - b0 / gamma
     mu = lo
@@ -107,7 +106,7 @@ def sphere_constrained_min(M: np.ndarray, m: np.ndarray, gamma: float,
             new = 0.5 * (lo + hi)
         mu = new
     g = Q @ (beta / (d - mu))
-    g *= gamma / np.linalg.norm(g)
+    g *= gamma / math.sqrt(float(g @ g))
     return g, float(mu)
 
 
@@ -129,14 +128,15 @@ def solve_reduced(A: np.ndarray, b: np.ndarray, gamma: float | None, hint: np.nd
     :func:`sphere_constrained_min`; then z' = z'_f + A^-1 C^T S^-1 (g - g_f).
     """
     n = A.shape[0]
-    nan = np.full(n, np.nan)
     A = 0.5 * (A + A.T)
-    d = np.diag(A)
-    if not np.all(np.isfinite(A)) or not np.all(np.isfinite(b)) or np.any(d <= 0):
+    d = A.diagonal()
+    if not (np.isfinite(A).all() and np.isfinite(b).all() and (d > 0).all()):
+        nan = np.full(n, np.nan)
         return QuadraticSolution(nan, nan, nan, float("inf"), 0.0, False)
     s = 1.0 / np.sqrt(d)
     ev, Q = np.linalg.eigh(A * s[:, None] * s[None, :])
     if ev[0] <= ev[-1] * 1e-15:
+        nan = np.full(n, np.nan)
         cond = float("inf") if ev[0] <= 0 else float(ev[-1] / ev[0])
         return QuadraticSolution(nan, nan, nan, cond, 0.0, False)
     cond = float(ev[-1] / ev[0])
@@ -145,16 +145,13 @@ def solve_reduced(A: np.ndarray, b: np.ndarray, gamma: float | None, hint: np.nd
     z_free = _to_paper(zf, biased)
     if gamma is None:
         return QuadraticSolution(z_free, z_free, zf, cond, 0.0, True)
-    C = np.zeros((3, n))
-    C[:, 3:6] = np.eye(3)
-    if biased:
-        C[:, 6:9] = np.eye(3)
-    AiCt = Ainv @ C.T
-    S = C @ AiCt
-    g_f = C @ zf
+    # C z' = g0 with C = [0 I 0] or [0 I I]: A^-1 C^T, S = C A^-1 C^T and g_f = C z'_f by slicing
+    AiCt = Ainv[:, 3:6] + Ainv[:, 6:9] if biased else Ainv[:, 3:6]
+    S = AiCt[3:6] + AiCt[6:9] if biased else AiCt[3:6]
+    g_f = zf[3:6] + zf[6:9] if biased else zf[3:6]
     M = np.linalg.inv(0.5 * (S + S.T))
     g, mu = sphere_constrained_min(M, M @ g_f, gamma, hint)
     zi = zf + AiCt @ (M @ (g - g_f))
     z = _to_paper(zi, biased)
     z[3:6] = g  # exactly on the sphere
-    return QuadraticSolution(z, z_free, zi, cond, mu, bool(np.all(np.isfinite(z))))
+    return QuadraticSolution(z, z_free, zi, cond, mu, bool(np.isfinite(z).all()))

@@ -27,6 +27,7 @@ the exact-data solution is accurate to ~1e-12.  The result is mapped back.
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 import numpy as np
@@ -34,7 +35,7 @@ import numpy as np
 from ..types import ClosedFormResult, Window
 from ..backend import resolve
 from .common import (Prepared, acc_excitation, assemble, bias_basis, camera_positions, check_common_args,
-                     cheirality_of, gravity_hint, inv_sym3, make_kinematics, parallax_deg, prepare,
+                     cheirality_of, gravity_hint, inv_sym3_packed, make_kinematics, parallax_deg, prepare,
                      rotation_diagnostics)
 from .gates import QualityGates
 from .gravity import solve_reduced
@@ -44,10 +45,42 @@ from .solvers import SolverSpec, register_solver
 __all__ = ["solve_p2o", "solve_p2o_residuals", "p2o_system", "P2O"]
 
 
-#: packed symmetric 3x3 (00, 01, 02, 11, 12, 22) and its unpacking to row-major 3x3
+#: packed symmetric 3x3 (00, 01, 02, 11, 12, 22), its unpacking to row-major 3x3, and I packed
 _SYM_I = np.array([0, 0, 0, 1, 1, 2])
 _SYM_J = np.array([0, 1, 2, 1, 2, 2])
 _SYM_FULL = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+_EYE_PACKED = np.array([1.0, 0.0, 0.0, 1.0, 0.0, 1.0])[:, None]
+_D0, _D1 = np.arange(3), np.arange(3, 6)
+
+
+def _fe_columns(nz: int) -> np.ndarray:
+    """Rows of the per-point sums Y (see :func:`_p2o_system`) that make [F_j | e_j] (3, nz + 1), row-major."""
+    cols = []
+    for r in range(3):
+        cols += [6 + _SYM_FULL[3 * r + c] for c in range(3)] + [12 + _SYM_FULL[3 * r + c] for c in range(3)]
+        if nz == 9:
+            cols += [24 + 3 * r + c for c in range(3)]
+        cols.append(18 + r)
+    return np.array(cols)
+
+
+_FE_COLUMNS = {6: _fe_columns(6), 9: _fe_columns(9)}
+
+#: per-thread scratch for the per-observation rows X of :func:`_p2o_system` (every row is written on each
+#: call).  A fresh ~0.5-1 MB array per call costs more in page faults (the allocator hands such blocks back
+#: to the system between calls) than the arithmetic on it; windows above _SCRATCH_MAX values allocate anew.
+_scratch = threading.local()
+_SCRATCH_MAX = 1 << 21
+
+
+def _rows_buffer(rows: int, n: int) -> np.ndarray:
+    size = rows * n
+    if size > _SCRATCH_MAX:
+        return np.empty((rows, n))
+    buf = getattr(_scratch, "buf", None)
+    if buf is None or buf.shape[0] < size:
+        buf = _scratch.buf = np.empty(max(size, 1 << 16))
+    return buf[:size].reshape(rows, n)
 
 
 def p2o_system(prep: Prepared, nz: int):
@@ -67,7 +100,9 @@ def _p2o_system(prep: Prepared, nz: int):
     """:func:`p2o_system` and the per-point sums of the bearings (M, 3) (for the parallax).
 
     Per-observation quantities are rows (quantity x observation) in the order of the points, so that every
-    step is one numpy call along the observations and the per-point sums are one ``reduceat``.
+    step is one numpy call along the observations and the per-point sums are one ``reduceat``.  The rows
+    are the products with ``P = I - q q^T`` themselves (P, dt P, dt^2/2 P packed, P c, q [, -P Bt]), so the
+    sums are H_j^-1, F_j and e_j without further arithmetic.
     """
     N = prep.n
     biased = nz == 9
@@ -81,72 +116,58 @@ def _p2o_system(prep: Prepared, nz: int):
     h = hp[pair]
     c = prep.c_pair.T.take(pair, axis=1)
     qc = np.einsum("in,in->n", q, c)
-    if biased:
-        Bu = bias_basis(prep)
-        Bt = Bu[prep.combo_u].reshape(-1, 9).T.take(pair, axis=1)              # (9, N) row-major Bt
-    # w = V^T q per observation, (N, nz)
+    # w = V^T q per observation, (nz, N)
     wT = np.empty((nz, N))
     np.multiply(dt, q, out=wT[0:3])
     np.multiply(h, q, out=wT[3:6])
     if biased:
+        Bu = bias_basis(prep)
+        Bt = Bu[prep.combo_u].reshape(-1, 9).T.take(pair, axis=1)              # (9, N) row-major Bt
         wT[6:9] = -np.einsum("jin,jn->in", Bt.reshape(3, 3, N), q)
-    w = wT.T
     # sum V^T V per distinct time, sum V^T c per distinct (time, camera) pair
     tu, nu = prep.dt_u, prep.n_u.astype(float)
+    tu2 = tu * tu
     A = np.zeros((nz, nz))
-    s2 = float(nu @ (tu * tu))
-    s3 = float(nu @ (0.5 * tu ** 3))
-    s4 = float(nu @ (0.25 * tu ** 4))
-    I3 = np.eye(3)
-    A[0:3, 0:3] = s2 * I3
-    A[0:3, 3:6] = A[3:6, 0:3] = s3 * I3
-    A[3:6, 3:6] = s4 * I3
+    A[_D0, _D0] = nu @ tu2
+    A[_D0, _D1] = A[_D1, _D0] = 0.5 * float(nu @ (tu2 * tu))
+    A[_D1, _D1] = 0.25 * float(nu @ (tu2 * tu2))
     cw = prep.c_pair * prep.n_c.astype(float)[:, None]
     b = np.empty(nz)
     b[0:3] = tp @ cw
     b[3:6] = hp @ cw
     if biased:
         A[0:3, 6:9] = -np.einsum("u,uij->ij", nu * tu, Bu)
-        A[3:6, 6:9] = -np.einsum("u,uij->ij", nu * 0.5 * tu * tu, Bu)
+        A[3:6, 6:9] = -np.einsum("u,uij->ij", nu * 0.5 * tu2, Bu)
         A[6:9, 0:3] = A[0:3, 6:9].T
         A[6:9, 3:6] = A[3:6, 6:9].T
         A[6:9, 6:9] = np.einsum("u,uki,ukj->ij", nu, Bu, Bu)
         b[6:9] = -np.einsum("pki,pk->i", Bu[prep.combo_u], cw)
-    A -= w.T @ w
-    b -= w.T @ qc
-    # per-point sums, rows: dt, dt^2/2, q q^T (6, packed), dt q q^T (6), dt^2/2 q q^T (6), c (3), q (q.c) (3),
-    # q (3) [, Bt (9), q w_b^T (9)] -- q w^T = [dt q q^T, dt^2/2 q q^T, q w_b^T]
-    X = np.empty((47 if biased else 29, N))
-    X[0] = dt
-    X[1] = h
-    np.multiply(q[_SYM_I], q[_SYM_J], out=X[2:8])
-    np.multiply(dt, X[2:8], out=X[8:14])
-    np.multiply(h, X[2:8], out=X[14:20])
-    X[20:23] = c
-    np.multiply(q, qc, out=X[23:26])
-    X[26:29] = q
+    A -= wT @ wT.T
+    b -= wT @ qc
+    # per-point sums, rows: P (6, packed), dt P (6), dt^2/2 P (6), P c (3), q (3) [, P V_b = -(Bt + q w_b^T) (9)]
+    X = _rows_buffer(33 if biased else 24, N)
+    P = X[0:6]
+    np.multiply(q[_SYM_I], q[_SYM_J], out=P)
+    np.subtract(_EYE_PACKED, P, out=P)
+    np.multiply(dt, P, out=X[6:12])
+    np.multiply(h, P, out=X[12:18])
+    np.multiply(q, qc, out=X[18:21])
+    np.subtract(c, X[18:21], out=X[18:21])
+    X[21:24] = q
     if biased:
-        X[29:38] = Bt
-        np.multiply(q[:, None, :], wT[None, 6:9, :], out=X[38:47].reshape(3, 3, N))
-    Y = np.add.reduceat(X.ravel(), (np.arange(X.shape[0])[:, None] * N + prep.starts).ravel()).reshape(X.shape[0], -1)
+        Xb = X[24:33].reshape(3, 3, N)
+        np.multiply(q[:, None, :], wT[None, 6:9, :], out=Xb)
+        Xb += Bt.reshape(3, 3, N)
+        np.negative(Xb, out=Xb)
+    Y = np.add.reduceat(X, prep.starts, axis=1)
     M = Y.shape[1]
-    idx = np.arange(3)
-    F = np.empty((M, 3, nz))
-    F[:, :, 0:3] = -Y[8 + _SYM_FULL].T.reshape(M, 3, 3)
-    F[:, :, 3:6] = -Y[14 + _SYM_FULL].T.reshape(M, 3, 3)
-    F[:, idx, idx] += Y[0][:, None]
-    F[:, idx, idx + 3] += Y[1][:, None]
-    if biased:
-        F[:, :, 6:9] = -(Y[29:38] + Y[38:47]).T.reshape(M, 3, 3)
-    Hinv = -Y[2 + _SYM_FULL].T.reshape(M, 3, 3)
-    Hinv[:, idx, idx] += prep.counts[:, None]
-    e = (Y[20:23] - Y[23:26]).T
-    H = inv_sym3(Hinv)
-    K = H @ F
-    k = np.einsum("mij,mj->mi", H, e)
-    A -= F.reshape(-1, nz).T @ K.reshape(-1, nz)
-    b -= F.reshape(-1, nz).T @ k.reshape(-1)
-    return A, b, K, k, Y[26:29].T
+    # [F_j | e_j] (M, 3, nz + 1); [K_j | k_j] = H_j [F_j | e_j]; one product gives the A and b updates
+    FE = Y.T[:, _FE_COLUMNS[nz]].reshape(M, 3, nz + 1)
+    KE = inv_sym3_packed(Y[0:6]) @ FE
+    G = FE.reshape(-1, nz + 1).T[:nz] @ KE.reshape(-1, nz + 1)
+    A -= G[:, :nz]
+    b -= G[:, nz]
+    return A, b, KE[:, :, :nz], KE[:, :, nz], Y[21:24].T
 
 
 def solve_p2o(window: Window, *, acc_bias: bool = False, gravity: float | None = 9.81, gyro_bias=None,
@@ -197,10 +218,14 @@ def solve_p2o_residuals(window: Window, *, acc_bias: bool = False, gravity: floa
     t2 = time.perf_counter()
     sol = solve_reduced(A, b, gamma, hint=gravity_hint(prep), biased=acc_bias)
     points = K @ sol.z_internal - k
-    d = points.take(prep.pid_inv, axis=0) - camera_positions(prep, sol.z)
-    depths = np.einsum("ni,ni->n", prep.q, d)
-    r = d - depths[:, None] * prep.q
-    residual_rms = float(np.sqrt(np.einsum("ni,ni->", r, r) / r.shape[0]))
+    # as rows (component x observation), like the bearings: d = m_j - p_C, depths = q . d, r = d - depth q
+    qT = prep.q.T
+    rT = points.T.take(prep.pid_inv, axis=1)
+    rT -= camera_positions(prep, sol.z, rows=True)
+    depths = np.einsum("in,in->n", qT, rT)
+    rT -= depths * qT
+    residual_rms = math.sqrt(float(np.einsum("in,in->", rT, rT)) / depths.shape[0])
+    r = rT.T
     t3 = time.perf_counter()
     cheirality, finite = cheirality_of(sol.z, points, depths)
     res = assemble(solver="p2o", window=window, z=sol.z, z_free=sol.z_free, cond=sol.cond,
