@@ -223,3 +223,35 @@ def test_result_arrays_are_consistent(stereo_seq):
         assert d.cheirality == 1.0 and d.cond > 1 and d.t_total > 0
         assert d.n_observations == len(sw.window.obs) and d.n_frames == 5
         assert np.allclose(r.point(int(r.point_ids[3])), r.points[3])
+
+
+# ------------------------------------------------------------- repeatable calls
+
+
+def _same(a, b):
+    for name in ("v0", "g0", "acc_bias", "points", "depths"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert a.status == b.status and np.array_equal(a.point_ids, b.point_ids)
+
+
+@pytest.mark.parametrize("acc_bias", [False, True], ids=["unbiased", "biased"])
+def test_numpy_p2o_repeatable_across_window_sizes_and_threads(stereo_seq, acc_bias):
+    """The numpy path reuses a per-thread buffer for its per-observation rows: a solve after a larger and
+    after a smaller window, and solves running in parallel threads, give bit-identical results."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(5)
+    small = stereo_seq.window(20, 5, 3, rng=rng, n_points=60, sigma_px=0.3).window
+    large = stereo_seq.window(40, 7, 3, rng=rng, n_points=400, sigma_px=0.3).window
+
+    def solve(w):
+        return solve_p2o(w, acc_bias=acc_bias, gates=NO_GATES, backend="numpy")
+
+    ref_small, ref_large = solve(small), solve(large)
+    assert len(large.obs) > 4 * len(small.obs)
+    _same(solve(small), ref_small)     # after the larger window: no rows left over from it
+    _same(solve(large), ref_large)     # after the smaller one: the buffer grows
+    with ThreadPoolExecutor(4) as ex:
+        out = list(ex.map(solve, [small, large] * 8))
+    for i, r in enumerate(out):
+        _same(r, ref_small if i % 2 == 0 else ref_large)
