@@ -73,7 +73,7 @@ def as_baseline(base, w):
                  for c in w.rig.cameras)
     o = w.obs
     return base.Window(base.ImuData(w.imu.t, w.imu.gyro, w.imu.acc), base.Rig(cams),
-                       base.Observations(o.t, o.cam, o.point_id, o.xy), t0=w.t0)
+                       base.Observations(o.t, o.cam, o.point_id, o.xy, o.frame_t), t0=w.t0)
 
 
 def max_difference(ws, solve, solve_baseline, convert) -> float:
