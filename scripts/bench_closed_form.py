@@ -31,6 +31,7 @@ The last line is one JSON object with the medians and the ratios.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import json
 import shutil
@@ -64,13 +65,14 @@ def load_baseline(tree: Path, tmp: Path):
         if "visfm_gtsam" in text:
             f.write_text(text.replace("visfm_gtsam", "visfm_baseline"))
     sys.path.insert(0, str(tmp))
+    atexit.register(shutil.rmtree, tmp, ignore_errors=True)
     return importlib.import_module("visfm_baseline")
 
 
 def as_baseline(base, w):
     """The window w rebuilt from the baseline package's types (the same arrays)."""
-    cams = tuple(base.Camera(c.T_imu_cam, K=c.K, dist=c.dist, width=c.width, height=c.height, row_time=c.row_time)
-                 for c in w.rig.cameras)
+    cams = tuple(base.Camera(c.T_imu_cam, K=c.K, dist=c.dist, width=c.width, height=c.height, row_time=c.row_time,
+                             model=c.model) for c in w.rig.cameras)
     o = w.obs
     return base.Window(base.ImuData(w.imu.t, w.imu.gyro, w.imu.acc), base.Rig(cams),
                        base.Observations(o.t, o.cam, o.point_id, o.xy, o.frame_t), t0=w.t0)
@@ -198,7 +200,7 @@ def main(argv=None) -> int:
     for n_points in SWEEP:
         ws = windows(seq, 7, n_points, max(args.windows // 4, 5), rng)
         n_obs = int(np.median([len(w.obs) for w in ws]))
-        med, _, _ = time_calls(ws, solvers, args.repeat)
+        med, _, _ = time_calls(ws, solvers, args.repeat, convert)
         rows.append((n_obs, med))
         out(f"| {n_points} | {n_obs} | " + " | ".join(f"{med[k] * 1e3:.3f}" for k in solvers)
             + f" | {med['o2o'] / med[main_name]:.2f} |")
