@@ -125,7 +125,7 @@ class ImuKinematics:
         self._q = q
         # Y = [R f (3); R (9)] per node; V, S: its single and double integrals (velocity- and position-like)
         Y = np.empty((12, n))
-        np.matmul(_QUAT_TO_ROT, (q[:, None, :] * q[None, :, :]).reshape(16, n), out=Y[3:12])
+        _quat_to_rot_rows(q, out=Y[3:12])
         Y[0:3] = np.einsum("ijn,jn->in", Y[3:12].reshape(3, 3, n), f)
         V = np.empty((12, n))
         S = np.empty((12, n))
@@ -205,9 +205,9 @@ class ImuKinematics:
         wf_k = self._wf.take(k, axis=1)
         wf_t = wf_k + a * (self._wf.take(k + 1, axis=1) - wf_k)
         q_k = self._q.take(k, axis=1)
-        q_t = _HAMILTON @ (q_k[:, None, :] * _quat_exp(0.5 * (wf_k[0:3] + wf_t[0:3]) * d)[None, :, :]).reshape(16, n)
+        q_t = _quat_mul(q_k, _quat_exp(0.5 * (wf_k[0:3] + wf_t[0:3]) * d))
         Y_t = np.empty((12, n))
-        np.matmul(_QUAT_TO_ROT, (q_t[:, None, :] * q_t[None, :, :]).reshape(16, n), out=Y_t[3:12])
+        _quat_to_rot_rows(q_t, out=Y_t[3:12])
         Y_t[0:3] = np.einsum("ijn,jn->in", Y_t[3:12].reshape(3, 3, n), wf_t[3:6])
         # the solvers ask at() and velocity_terms() for the same times (global shutter: the frame times)
         self._step_memo = (t.copy(), (k, d, Y_t))
@@ -278,6 +278,17 @@ for _i, _j, _k, _v in ((0, 0, 0, 1), (0, 1, 1, -1), (0, 2, 2, -1), (0, 3, 3, -1)
     _HAMILTON[_i, 4 * _j + _k] = _v
 
 
+def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a_i b_i of (4, n) quaternions (w x y z): the 16 component products, then one (4, 16)
+    matrix product."""
+    return _HAMILTON @ (a[:, None, :] * b[None, :, :]).reshape(16, a.shape[1])
+
+
+def _quat_to_rot_rows(q: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Rotation matrices of (4, n) unit quaternions as rows (9, n), row-major, written into ``out``."""
+    return np.matmul(_QUAT_TO_ROT, (q[:, None, :] * q[None, :, :]).reshape(16, q.shape[1]), out=out)
+
+
 def _quat_exp(phi: np.ndarray) -> np.ndarray:
     """(3, n) rotation vectors -> (4, n) unit quaternions (w x y z)."""
     th = np.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
@@ -303,7 +314,7 @@ def _quat_cumprod(q: np.ndarray) -> np.ndarray:
     n = out.shape[1]
     d = 1
     while d < n:
-        out[:, d:] = _HAMILTON @ (out[:, None, :n - d] * out[None, :, d:]).reshape(16, n - d)
+        out[:, d:] = _quat_mul(out[:, :n - d], out[:, d:])
         d *= 2
     out /= np.sqrt(np.einsum("in,in->n", out, out))
     return out
